@@ -1,0 +1,38 @@
+"""Units and up axes of files, and the conversions into the internal frame (metres, Z up)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mocap.errors import SpecificationError
+
+__all__ = ["METRES_PER_UNIT", "metres_per_unit", "ZUP_FROM_YUP", "YUP_FROM_ZUP", "zup_from_up", "UP_AXES"]
+
+#: How many metres one file unit is.
+METRES_PER_UNIT = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "dm": 0.1, "in": 0.0254, "ft": 0.3048,
+                   "meters": 1.0, "metres": 1.0, "millimeters": 1e-3, "centimeters": 1e-2}
+
+#: A Y-up point (x, y, z) is the Z-up point (x, −z, y): right-handed both, the Y-up scene stands up.
+ZUP_FROM_YUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
+#: The inverse: a Z-up world point (x, y, z) is written as (x, z, −y) in a Y-up file.
+YUP_FROM_ZUP = ZUP_FROM_YUP.T.copy()
+
+UP_AXES = ("Z", "Y")
+
+
+def metres_per_unit(units: str) -> float:
+    """Scale of a unit name (``"mm"`` → 0.001); the error lists the known units."""
+    key = str(units).strip().lower()
+    if key not in METRES_PER_UNIT:
+        raise SpecificationError(f"unknown length unit {units!r}; known: {', '.join(sorted(METRES_PER_UNIT))}")
+    return METRES_PER_UNIT[key]
+
+
+def zup_from_up(up: str) -> np.ndarray:
+    """Rotation taking coordinates of a file with the given up axis (``"Y"`` or ``"Z"``) to Z up."""
+    up = str(up).upper()
+    if up == "Z":
+        return np.eye(3)
+    if up == "Y":
+        return ZUP_FROM_YUP.copy()
+    raise SpecificationError(f"unsupported up axis {up!r}; use one of {', '.join(UP_AXES)}")
