@@ -1,0 +1,58 @@
+"""render: preview stills and videos of skeletons, markers and scene graphs (moderngl, headless EGL).
+
+The pieces, from the bottom up:
+
+- :mod:`render.transforms`, :mod:`render.geometry` -- 4x4 transforms and meshes as numpy arrays;
+- :mod:`render.scene` -- the scene graph (matrix stack, attribute stack, cached world transforms),
+  :mod:`render.table` -- the seed's non-hierarchical symbol table;
+- :mod:`render.gl` -- the :class:`Renderer` (Blinn-Phong, one shadow-casting directional light,
+  ground grid with axes, instancing: one draw call per mesh and material);
+- :mod:`render.camera` -- pinhole cameras with OpenCV intrinsics;
+- :mod:`render.views`, :mod:`render.clip` -- skeletons, markers, residuals, trails, panels, HUD;
+- :mod:`render.video` -- MP4 (OpenCV ``mp4v``), PNG, contact sheets;
+- :mod:`render.examples` -- the seed's car, robot arm and skeleton.
+
+``import render`` needs no OpenGL: the context is created on first render.
+"""
+
+from render.camera import Intrinsics, PinholeCamera, projection_from_intrinsics
+from render.clip import ClipRenderer, ClipSpec, Panel, render_video
+from render.colors import ResidualColors, marker_residuals, marker_rms, residual_colors
+from render.drawlist import Batch, DrawList, LineSet
+from render.errors import EGL_PACKAGES, GLContextError, RenderError, VideoError
+from render.examples import Car, RobotArmScene, SkeletonScene, demo_walk, robot_arm_pose
+from render.follow import follow_poses, smooth_path
+from render.geometry import Mesh, arrow, box, capsule, cylinder, grid_lines, plane, sphere
+from render.gl import FrameStats, Renderer, View, gl_context
+from render.ground import Ground
+from render.hud import draw_text, hud_lines
+from render.joint_tree import JointTree, local_from_world, world_from_local
+from render.light import DirectionalLight
+from render.material import Material
+from render.scene import AttributeStack, Camera, Drawable, Group, Light, Lines, MatrixStack, Node, Transform, collect
+from render.table import SymbolRow, SymbolTable, table_drawlist, table_to_scene
+from render.video import VideoWriter, contact_sheet, load_png, read_video_info, save_png, write_video
+from render.views import MarkerStyle, MarkerView, SkeletonStyle, SkeletonView, TrailView
+
+__all__ = [
+    # scene graph and symbol table
+    "Node", "Group", "Transform", "Drawable", "Lines", "Camera", "Light", "MatrixStack", "AttributeStack",
+    "collect", "SymbolRow", "SymbolTable", "table_drawlist", "table_to_scene",
+    "JointTree", "local_from_world", "world_from_local",
+    # geometry, materials, drawing
+    "Mesh", "sphere", "capsule", "cylinder", "box", "plane", "arrow", "grid_lines",
+    "Material", "DirectionalLight", "Ground", "Batch", "DrawList", "LineSet",
+    "Renderer", "View", "FrameStats", "gl_context",
+    # cameras
+    "Intrinsics", "PinholeCamera", "projection_from_intrinsics", "follow_poses", "smooth_path",
+    # mocap views and clips
+    "SkeletonStyle", "SkeletonView", "MarkerStyle", "MarkerView", "TrailView",
+    "ResidualColors", "residual_colors", "marker_residuals", "marker_rms",
+    "Panel", "ClipSpec", "ClipRenderer", "render_video", "draw_text", "hud_lines",
+    # output
+    "VideoWriter", "write_video", "read_video_info", "save_png", "load_png", "contact_sheet",
+    # examples
+    "Car", "robot_arm_pose", "RobotArmScene", "SkeletonScene", "demo_walk",
+    # errors
+    "RenderError", "GLContextError", "VideoError", "EGL_PACKAGES",
+]

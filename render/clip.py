@@ -1,0 +1,279 @@
+"""Rendering a mocap clip: side-by-side panels, a follow camera each, a HUD; frames or an MP4.
+
+A :class:`Panel` holds arrays only (``world_T_joint (F, J, 4, 4)`` + ``parents (J,)``, markers
+``(F, M, 3)`` with NaN gaps, model markers); :class:`ClipRenderer` turns output frame ``i`` into an
+``(H, W, 3) uint8`` RGB image, and :func:`render_video` streams all of them to a video file.
+"""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from render.camera import Intrinsics, PinholeCamera
+from render.colors import SKELETON_COLORS, marker_residuals, marker_rms
+from render.errors import RenderError
+from render.follow import follow_poses, framing_distance, smooth_path
+from render.gl import Renderer, View
+from render.hud import draw_text, hud_lines
+from render.light import DirectionalLight
+from render.scene import Group
+from render.views import MarkerStyle, MarkerView, SkeletonStyle, SkeletonView, TrailView
+
+__all__ = ["Panel", "ClipSpec", "ClipRenderer", "render_video"]
+
+
+def _frozen(a: np.ndarray, shape_tail: tuple[int, ...], what: str) -> np.ndarray:
+    """A read-only float copy of ``a``, checked to be ``(F, *shape_tail)`` (-1 = any length)."""
+    a = np.array(a, dtype=float, copy=True)
+    ok = a.ndim == 1 + len(shape_tail) and all(t in (-1, n) for t, n in zip(shape_tail, a.shape[1:], strict=True))
+    if not ok:
+        tail = ", ".join("N" if t == -1 else str(t) for t in shape_tail)
+        raise ValueError(f"Panel.{what}: expected shape (F{', ' if tail else ''}{tail}), got {a.shape}")
+    a.flags.writeable = False
+    return a
+
+
+@dataclass(frozen=True, eq=False)
+class Panel:
+    """What one panel shows, as arrays over frames (any may be None, not all).
+
+    world_T_joint : (F, J, 4, 4) metres, with ``parents`` (J,) int (-1 = root, parents first)
+    markers : (F, M, 3) measured markers, metres, NaN where missing
+    model_markers : (F, M, 3) where the fitted model puts the same markers (residual lines, colours)
+    rms : (F,) metres, a per-frame marker RMS to show in the HUD instead of the one computed here
+    trail_joints : joints whose paths are drawn as fading trails
+    """
+
+    title: str = ""
+    world_T_joint: np.ndarray | None = None
+    parents: np.ndarray | None = None
+    markers: np.ndarray | None = None
+    model_markers: np.ndarray | None = None
+    rms: np.ndarray | None = None
+    skeleton_style: SkeletonStyle = field(default_factory=SkeletonStyle)
+    marker_style: MarkerStyle = field(default_factory=MarkerStyle)
+    trail_joints: tuple[int, ...] = ()
+
+    def __post_init__(self) -> None:
+        w = self.world_T_joint
+        if w is not None:
+            w = np.array(w, dtype=float, copy=True)
+            if w.ndim != 4 or w.shape[2:] != (4, 4):
+                raise ValueError(f"Panel.world_T_joint: expected (F, J, 4, 4), got {w.shape}")
+            if self.parents is None or np.shape(self.parents) != (w.shape[1],):
+                raise ValueError(f"Panel: parents must be ({w.shape[1]},) to match world_T_joint")
+            w.flags.writeable = False
+            parents = np.array(self.parents, dtype=int)
+            parents.flags.writeable = False
+            object.__setattr__(self, "world_T_joint", w)
+            object.__setattr__(self, "parents", parents)
+        m = self.markers
+        if m is not None:
+            m = _frozen(m, (-1, 3), "markers")
+            object.__setattr__(self, "markers", m)
+        if self.model_markers is not None:
+            mm = _frozen(self.model_markers, (-1, 3), "model_markers")
+            if m is None or mm.shape != m.shape:
+                raise ValueError(f"Panel.model_markers must have the shape of markers {None if m is None else m.shape}")
+            object.__setattr__(self, "model_markers", mm)
+        if self.rms is not None:
+            object.__setattr__(self, "rms", _frozen(self.rms, (), "rms"))
+        if w is None and m is None:
+            raise ValueError("Panel: give world_T_joint (with parents) or markers, or both")
+
+    @property
+    def n_frames(self) -> int:
+        return int((self.world_T_joint if self.world_T_joint is not None else self.markers).shape[0])
+
+    def points(self) -> np.ndarray:
+        """Everything drawn, ``(F, N, 3)`` metres (for framing and following)."""
+        parts = []
+        if self.world_T_joint is not None:
+            parts.append(self.world_T_joint[..., :3, 3])
+        if self.markers is not None:
+            parts.append(self.markers)
+        f = min(p.shape[0] for p in parts)
+        return np.concatenate([p[:f] for p in parts], axis=1)
+
+    def frame_rms(self) -> np.ndarray | None:
+        """Marker RMS per frame ``(F,)`` metres: ``rms`` if given, else from the model markers."""
+        if self.rms is not None:
+            return self.rms
+        if self.model_markers is not None:
+            return marker_rms(marker_residuals(self.markers, self.model_markers))
+        return None
+
+
+@dataclass(frozen=True)
+class ClipSpec:
+    """How a clip is rendered. Sizes in pixels, angles in radians, times in seconds."""
+
+    width: int = 1280
+    height: int = 720
+    fps: float = 30.0
+    samples: int = 0
+    light: DirectionalLight = field(default_factory=DirectionalLight)
+    fov_y: float = np.radians(40.0)
+    follow_time: float = 0.6
+    azimuth: float = np.radians(-60.0)
+    elevation: float = np.radians(12.0)
+    distance: float | None = None  # None: frame the subject
+    hud: bool = True
+    clip_name: str = ""
+    trail_length: int = 45
+
+    def __post_init__(self) -> None:
+        if self.width <= 0 or self.height <= 0:
+            raise ValueError(f"ClipSpec: size must be positive, got {self.width}x{self.height}")
+        if not self.fps > 0:
+            raise ValueError(f"ClipSpec: fps must be positive, got {self.fps}")
+
+
+class _PanelScene:
+    def __init__(self, panel: Panel, index: int, spec: ClipSpec, intrinsics: Intrinsics, rate: float) -> None:
+        self.panel = panel
+        self.root = Group(name=f"panel{index}")
+        self.skeleton = self.markers = None
+        if panel.world_T_joint is not None:
+            style = panel.skeleton_style
+            if style == SkeletonStyle():  # default style: a colour per panel
+                style = SkeletonStyle(bone_color=SKELETON_COLORS[index % len(SKELETON_COLORS)])
+            self.skeleton = SkeletonView(panel.parents, style, name=f"panel{index}/skeleton")
+            self.root.add(self.skeleton.node)
+        if panel.markers is not None:
+            self.markers = MarkerView(panel.marker_style, name=f"panel{index}/markers")
+            self.root.add(self.markers.node)
+        self.trails = None
+        if panel.trail_joints and panel.world_T_joint is not None:
+            self.trails = TrailView(panel.world_T_joint[:, list(panel.trail_joints)][..., :3, 3],
+                                    length=int(spec.trail_length * rate / spec.fps))
+            self.root.add(self.trails.node)
+        pts = panel.points()
+        if panel.world_T_joint is not None:
+            centre = panel.world_T_joint[:, 0, :3, 3]
+        else:
+            with warnings.catch_warnings():  # frames without any marker: NaN, filled by smooth_path
+                warnings.simplefilter("ignore", RuntimeWarning)
+                centre = np.nanmean(pts, axis=1)
+        target = smooth_path(centre, rate, spec.follow_time)
+        finite = pts[np.isfinite(pts).all(axis=-1)]
+        height = float(np.max(finite[:, 2])) if len(finite) else 1.0
+        target[:, 2] = 0.5 * max(height, 0.2)  # a steady height: no bobbing with each step
+        distance = spec.distance or framing_distance(max(height, 0.5) * 1.1, spec.fov_y, fill=0.6)
+        self.cameras = follow_poses(target, distance=distance, azimuth=spec.azimuth, elevation=spec.elevation)
+        self.intrinsics = intrinsics
+
+    def update(self, f: int) -> PinholeCamera:
+        p = self.panel
+        f = min(f, p.n_frames - 1)
+        if self.skeleton is not None:
+            self.skeleton.update(p.world_T_joint[f])
+        if self.markers is not None:
+            self.markers.update(p.markers[f], None if p.model_markers is None else p.model_markers[f])
+        if self.trails is not None:
+            self.trails.update(f)
+        return PinholeCamera(self.intrinsics, self.cameras[min(f, len(self.cameras) - 1)])
+
+
+class ClipRenderer:
+    """Renders output frame ``i`` (at ``spec.fps``) of panels sampled at ``rate`` frames per second."""
+
+    def __init__(self, panels: Sequence[Panel], spec: ClipSpec = ClipSpec(), *, rate: float,
+                 renderer: Renderer | None = None) -> None:
+        if not panels:
+            raise ValueError("ClipRenderer: no panels")
+        if not rate > 0:
+            raise ValueError(f"ClipRenderer: rate must be positive, got {rate}")
+        self.spec, self.rate = spec, float(rate)
+        n = len(panels)
+        self.panel_width = spec.width // n
+        if self.panel_width < 16:
+            raise RenderError(f"ClipRenderer: {n} panels do not fit in {spec.width} pixels")
+        k = Intrinsics.from_fov(self.panel_width, spec.height, spec.fov_y)
+        self.scenes = [_PanelScene(p, i, spec, k, self.rate) for i, p in enumerate(panels)]
+        self._owns_renderer = renderer is None
+        self.renderer = renderer or Renderer(spec.width, spec.height, samples=spec.samples)
+        if (self.renderer.width, self.renderer.height) != (spec.width, spec.height):
+            raise RenderError(f"ClipRenderer: renderer is {self.renderer.width}x{self.renderer.height}, "
+                              f"the spec {spec.width}x{spec.height}")
+        self.n_source_frames = max(p.n_frames for p in panels)
+        self._rms = [p.frame_rms() for p in panels]
+
+    def close(self) -> None:
+        """Release the renderer's GPU objects if this clip created it."""
+        if self._owns_renderer:
+            self.renderer.release()
+
+    def __enter__(self) -> ClipRenderer:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+    @property
+    def n_frames(self) -> int:
+        """Output frames: the clip's duration at ``spec.fps`` (first and last source frames included)."""
+        duration = (self.n_source_frames - 1) / self.rate
+        return int(np.floor(duration * self.spec.fps + 1e-9)) + 1
+
+    def source_frame(self, i: int) -> int:
+        return int(min(round(i / self.spec.fps * self.rate), self.n_source_frames - 1))
+
+    def render(self, i: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Output frame ``i`` as ``(H, W, 3) uint8`` RGB (into ``out`` if given)."""
+        if not 0 <= i < self.n_frames:
+            raise IndexError(f"frame {i} out of range 0..{self.n_frames - 1}")
+        return self.render_source(self.source_frame(i), out)
+
+    def render_source(self, f: int, out: np.ndarray | None = None) -> np.ndarray:
+        """Source frame ``f`` (at ``rate``) as ``(H, W, 3) uint8`` RGB."""
+        if not 0 <= f < self.n_source_frames:
+            raise IndexError(f"source frame {f} out of range 0..{self.n_source_frames - 1}")
+        pw, h = self.panel_width, self.spec.height
+        self.renderer.render_views([View(s.root, s.update(f), (k * pw, 0, pw, h), light=self.spec.light)
+                                    for k, s in enumerate(self.scenes)])
+        image = self.renderer.read(out)
+        self._annotate(image, f)
+        return image
+
+    def _annotate(self, image: np.ndarray, f: int) -> None:
+        pw, h = self.panel_width, self.spec.height
+        for k, scene in enumerate(self.scenes):
+            if k:
+                image[:, k * pw - 1:k * pw + 1] = 60  # a divider between panels
+            if scene.panel.title:
+                draw_text(image[:, k * pw:(k + 1) * pw], [scene.panel.title], origin=(12, 8),
+                          scale=max(0.45, h / 1000.0))
+        if not self.spec.hud:
+            return
+        rms = next((r[min(f, len(r) - 1)] for r in self._rms if r is not None), None)
+        lines = hud_lines(clip=self.spec.clip_name or "clip", frame=f, n_frames=self.n_source_frames,
+                          time=f / self.rate, rms=rms)
+        scale = max(0.4, h / 1300.0)
+        draw_text(image, lines, origin=(12, h - int(len(lines) * 34 * scale) - 14), scale=scale)
+
+
+def render_video(clip: ClipRenderer, path: str | Path, *, frames: Sequence[int] | None = None,
+                 progress: Callable[[int], None] | None = None) -> int:
+    """Render ``frames`` (default all) of ``clip`` into an MP4 at ``clip.spec.fps``; returns the count.
+
+    Rendering, read-back and HUD go into the writer's own buffers (no copies) while the previous
+    frame encodes in the writer's encoder process. ``progress(n)`` is called after each frame.
+    """
+    from render.video import VideoWriter
+
+    spec = clip.spec
+    indices = range(clip.n_frames) if frames is None else frames
+    with VideoWriter(path, spec.fps, (spec.width, spec.height)) as writer:
+        for i in indices:
+            buf = writer.buffer()
+            clip.render(i, out=buf)
+            writer.submit(buf)
+            if progress is not None:
+                progress(1)
+    return writer.n_frames

@@ -1,0 +1,57 @@
+"""retarget: what is done with a capture — fitting a skeleton to markers (IK), and what follows.
+
+The public names are imported lazily (on first use), so that ``retarget --help`` and modules that need
+only a part of the package do not pay for importing CasADi.
+"""
+
+from __future__ import annotations
+
+import importlib
+from typing import Any
+
+#: public name -> module that defines it
+_EXPORTS = {
+    # marker IK (retarget.ik)
+    "MarkerIK": "retarget.ik",
+    "IKOptions": "retarget.ik",
+    "IKResult": "retarget.ik",
+    "MarkerMatch": "retarget.ik",
+    "FrameSolution": "retarget.ik",
+    "match_marker_names": "retarget.ik",
+    # starting poses
+    "rigid_fit": "retarget.ik_init",
+    "root_dofs_from_transform": "retarget.ik_init",
+    # the textbook solver (retarget.dls)
+    "DLSResult": "retarget.dls",
+    "solve_points": "retarget.dls",
+    "drag_point": "retarget.dls",
+    # CasADi model (retarget.symbolic)
+    "forward_kinematics_sx": "retarget.symbolic",
+    "marker_positions_sx": "retarget.symbolic",
+    "marker_positions_function": "retarget.symbolic",
+    "marker_jacobian_function": "retarget.symbolic",
+    "ik_cost_function": "retarget.symbolic",
+    "ik_step_function": "retarget.symbolic",
+    # reports and metrics
+    "build_report": "retarget.ik_report",
+    "write_report": "retarget.ik_report",
+    "plot_report": "retarget.ik_report",
+    "load_marker_set": "retarget.markerset_file",
+    "metrics": "retarget.metrics",
+}
+
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str) -> Any:
+    module = _EXPORTS.get(name)
+    if module is None:
+        raise AttributeError(f"module 'retarget' has no attribute {name!r}")
+    mod = importlib.import_module(module)
+    value = mod if module.rsplit(".", 1)[-1] == name else getattr(mod, name)
+    globals()[name] = value
+    return value
+
+
+def __dir__() -> list[str]:
+    return sorted(set(globals()) | set(__all__))

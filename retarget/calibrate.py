@@ -1,0 +1,837 @@
+"""Skeleton fitting: a subject's segment lengths and marker offsets from a static or range-of-motion trial.
+
+What Vicon's subject calibration and OpenSim's Scale tool do, done the way AddBiomechanics does it:
+one joint least-squares problem over a set of frames chosen from the trial, whose unknowns are
+
+- a scale factor per segment (the offset of each non-root joint keeps its direction; ``S`` of them),
+- each marker's offset in its joint frame (``M × 3``),
+- the poses ``q (K, D)`` of the ``K`` frames used, bounded by the joint limits,
+
+with priors that keep the offsets near the marker set's nominal placements (scaled with their body, as
+OpenSim scales markers) and the scales near a uniform scale estimated from the subject's height, and
+an optional left/right symmetry prior. The objective, in metres, is ::
+
+    ½ Σₖ Σₘ wₘ vₖₘ ‖xₘ(qₖ, s, o) − yₖₘ‖² / σ² + ½ Σₘ ‖oₘ − (B s)ⱼₘ o⁰ₘ‖² / σₒ²
+      + ½ Σᵢ (sᵢ − s₀)² / (σₛ s₀)² + ½ Σ₍ₗ,ᵣ₎ (sₗ − sᵣ)² / (σ_sym s₀)² + ½ ε Σₖ ‖qₖ‖²
+
+(``v`` is 0 where a sample is missing, ``B`` :meth:`CalibrationModel.body_scale_matrix`). After the
+solve the data term's Gauss–Newton information about the lengths and offsets, with the poses profiled
+out (a Schur complement), tells which of them the trial actually determines; the rest are reported as
+held by the priors. A static trial is reduced to its median posture: it fixes the poses and most
+offsets, but cannot separate a segment's length from the offsets of the markers along it.
+
+Shapes: ``K`` frames used, ``D`` DOFs, ``S`` length parameters, ``M`` markers. Metres and radians.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import numpy as np
+
+from mocap.errors import SpecificationError
+from mocap.kinematics import point_jacobian
+from mocap.markers import MarkerSet, MarkerSpec, Trajectories
+from mocap.skeleton import Skeleton
+from retarget.calibrate_model import (
+    CalibrationModel,
+    JointProblem,
+    parameter_sd,
+    shape_information,
+    solve_joint,
+    solve_joint_ipopt,
+)
+
+__all__ = [
+    "CalibrationOptions",
+    "CalibrationResult",
+    "calibrate",
+    "select_frames",
+    "estimate_uniform_scale",
+    "is_static",
+    "fit_poses",
+    "reseed_frames",
+    "track_trial",
+    "subject_rig_dict",
+    "save_subject",
+]
+
+
+@dataclass(frozen=True)
+class CalibrationOptions:
+    """Settings of :func:`calibrate` (keyword-only; the defaults suit a human capture in metres).
+
+    Attributes
+    ----------
+    n_frames : int
+        Frames of a moving trial used in the joint problem (spread over the motion, fewest gaps).
+    frames : sequence of int or None
+        Use exactly these frame indices instead of choosing.
+    static : bool or None
+        Treat the trial as a static pose (``None``: decide from the motion, see :func:`is_static`).
+    height : float or None
+        The subject's standing height (m) if known; the uniform starting scale is
+        ``height / template_height``. ``None`` estimates the scale from the markers' vertical extent
+        (its median over the frames against the template's in its zero pose).
+    template_height : float or None
+        The template's standing height (m) for ``height`` (the CLI passes the rig's head-top to sole
+        sites); ``None``: the vertical extent of the template's markers.
+    noise : float
+        σ of the marker term (m); sets how strongly data outweigh the priors.
+    offset_prior : float
+        σ (m) of each marker offset coordinate around its scaled nominal placement.
+    scale_prior : float
+        σ of each segment scale relative to the uniform scale (0.2 = 20 %).
+    scale_bounds : (float, float)
+        Hard bounds of each segment scale, relative to the uniform scale.
+    offset_bound : float
+        Hard bound (m) of each offset coordinate around its scaled nominal placement.
+    symmetry : float or None
+        σ of the relative difference between a left and a right segment (``None``: no symmetry prior).
+    chain_prior : float or None
+        σ of the relative difference between consecutive collinear segments of a chain
+        (:meth:`CalibrationModel.chain_pairs`); only matters where the markers do not separate them.
+    spine_coupling : float or None
+        σ (rad) of the difference between parallel DOFs of consecutive, nearly redundant ball joints
+        (:meth:`CalibrationModel.coupled_dofs`: the pieces of a spine, neck and head), so that a chain
+        the few markers on it cannot resolve bends smoothly instead of zig-zagging.
+    pose_prior : float
+        ε of the small pull of every rotation DOF toward 0 (keeps DOFs no marker sees defined).
+    undetermined_tol : float
+        A length or offset whose data-only standard deviation exceeds this (m) is reported undetermined.
+    still_tol_deg : float
+        A joint whose every DOF moves less than this over the frames used "never moves".
+    max_iter : int
+        Iteration limit of the joint solver.
+    solver : {"lm", "ipopt"}
+        The structured Levenberg–Marquardt of :func:`retarget.calibrate_model.solve_joint` (fast), or
+        IPOPT through ``casadi.nlpsol`` with the exact Hessian (a reference; slow to build for many frames).
+    initial_poses : {"auto", "ik", "own"}
+        Where the starting poses come from: ``retarget.ik`` if importable (``auto``), or this module's
+        damped least squares.
+    progress : callable or None
+        Called with short progress messages (``print`` for the CLI).
+    """
+
+    n_frames: int = 40
+    frames: Sequence[int] | None = None
+    static: bool | None = None
+    height: float | None = None
+    template_height: float | None = None
+    noise: float = 0.005
+    offset_prior: float = 0.02
+    scale_prior: float = 0.2
+    scale_bounds: tuple[float, float] = (0.6, 1.6)
+    offset_bound: float = 0.1
+    symmetry: float | None = 0.03
+    chain_prior: float | None = 0.1
+    spine_coupling: float | None = None
+    pose_prior: float = 1e-3
+    undetermined_tol: float = 0.005
+    still_tol_deg: float = 10.0
+    max_iter: int = 100
+    solver: str = "lm"
+    initial_poses: str = "auto"
+    progress: Callable[[str], None] | None = field(default=None, compare=False)
+
+    def __post_init__(self) -> None:
+        if self.n_frames < 1:
+            raise SpecificationError(f"n_frames must be >= 1, got {self.n_frames}")
+        for name in ("noise", "offset_prior", "scale_prior", "offset_bound", "undetermined_tol"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise SpecificationError(f"{name} must be positive, got {v}")
+        lo, hi = self.scale_bounds
+        if not (0 < lo < 1 < hi):
+            raise SpecificationError(f"scale_bounds must satisfy 0 < lo < 1 < hi, got {self.scale_bounds}")
+        for name in ("symmetry", "chain_prior", "spine_coupling"):
+            v = getattr(self, name)
+            if v is not None and not (v > 0 and math.isfinite(v)):
+                raise SpecificationError(f"{name} must be positive or None, got {v}")
+        for name in ("height", "template_height"):
+            v = getattr(self, name)
+            if v is not None and not (v > 0 and math.isfinite(v)):
+                raise SpecificationError(f"{name} must be positive, got {v}")
+        if self.solver not in ("lm", "ipopt"):
+            raise SpecificationError(f"solver must be 'lm' or 'ipopt', got {self.solver!r}")
+        if self.initial_poses not in ("auto", "ik", "own"):
+            raise SpecificationError(f"initial_poses must be 'auto', 'ik' or 'own', got {self.initial_poses!r}")
+
+
+class CalibrationResult(NamedTuple):
+    """What :func:`calibrate` found.
+
+    skeleton : Skeleton — the subject (template offsets times the fitted scales)
+    marker_set : MarkerSet — on ``skeleton``, with the fitted offsets (markers absent from the trial
+        keep their scaled nominal placement)
+    report : dict — JSON-ready: scales, lengths, residuals (mm), what was not determined, solver stats
+    warnings : list of str — what the trial could not determine, in words
+    q : ndarray (K, D) — poses of the frames used
+    frames : ndarray (K,) int — their indices in the trial (for a static trial, the middle frame)
+    body_scales : ndarray (J,) — each joint frame's scale (to scale sites and other attached points)
+    """
+
+    skeleton: Skeleton
+    marker_set: MarkerSet
+    report: dict
+    warnings: list
+    q: np.ndarray
+    frames: np.ndarray
+    body_scales: np.ndarray
+
+
+# --- trial analysis ------------------------------------------------------------------------------
+def _centred(positions: np.ndarray) -> np.ndarray:
+    """Positions minus each frame's centroid of visible markers, ``(F, M, 3)`` (NaN stays NaN)."""
+    with _quiet_nan():
+        c = np.nanmean(positions, axis=1, keepdims=True) if positions.size else positions
+    return positions - c
+
+
+def is_static(positions: np.ndarray, *, threshold: float = 0.02) -> bool:
+    """True if no marker moves relative to the others by more than ``threshold`` (m, std over time).
+
+    ``positions (F, M, 3)`` metres with NaN gaps. The centroid of each frame is removed first, so a
+    subject who sways or steps but holds a posture still counts as static.
+    """
+    if positions.shape[0] < 3:
+        return True
+    rel = _centred(positions)
+    ok = np.isfinite(rel[..., 0]).sum(axis=0) >= 3
+    if not ok.any():
+        return True
+    with _quiet_nan():
+        sd = np.sqrt(np.nansum(np.nanvar(rel[:, ok], axis=0), axis=-1))  # (M_ok,)
+    return bool(np.nanpercentile(sd, 90) < threshold)
+
+
+def select_frames(positions: np.ndarray, n: int, *, gap_slack: int | None = None,
+                  poses: np.ndarray | None = None, skeleton: Skeleton | None = None) -> np.ndarray:
+    """Choose ``n`` frames spread over the motion, preferring frames with the fewest gaps.
+
+    ``positions (F, M, 3)`` metres with NaN gaps. Candidates are the frames missing at most
+    ``min gaps + gap_slack`` markers (default: the slack that keeps at least ``3 n`` candidates, but
+    never more than a tenth of the markers). Among them, farthest-point sampling picks postures as
+    different from each other as possible: in joint space when ``poses (F, D)`` (a tracking of the
+    trial, NaN rows for frames not tracked) and their ``skeleton`` are given, each rotation DOF but the
+    root's scaled by its range over the trial (at least 10°), so every joint that moves gets its
+    extremes; otherwise on the centroid-relative marker configuration. Returns sorted frame indices.
+    """
+    F, M = positions.shape[:2]
+    gaps = np.isnan(positions[..., 0]).sum(axis=1)
+    usable = gaps < M
+    if poses is not None:
+        usable &= np.isfinite(poses).all(axis=1)
+    if not usable.any():
+        raise SpecificationError("no frame of the trial has a visible marker")
+    g0 = int(gaps[usable].min())
+    if gap_slack is None:
+        gap_slack = 0
+        limit = max(1, M // 10)
+        while np.count_nonzero(usable & (gaps <= g0 + gap_slack)) < min(3 * n, int(usable.sum())) and gap_slack < limit:
+            gap_slack += 1
+    cand = np.flatnonzero(usable & (gaps <= g0 + gap_slack))
+    if cand.size <= n:
+        return cand
+    if poses is not None and skeleton is not None:
+        root = set(_root_dofs(skeleton).tolist())
+        cols = [i for i in range(skeleton.n_dofs) if skeleton.dof_is_rotation[i] and i not in root]
+        qc = poses[cand][:, cols]
+        feat = qc / np.maximum(np.ptp(qc, axis=0), np.radians(10.0))
+    else:
+        rel = _centred(positions[cand])  # (C, M, 3)
+        common = np.isfinite(rel[..., 0]).all(axis=0)
+        feat = (rel[:, common] if common.sum() >= 3 else np.nan_to_num(rel)).reshape(cand.size, -1)
+    # start at the posture nearest the mean (a typical frame), then the farthest from all chosen
+    start = int(np.argmin(np.linalg.norm(feat - feat.mean(axis=0), axis=1)))
+    chosen = [start]
+    dist = np.linalg.norm(feat - feat[start], axis=1)
+    while len(chosen) < n:
+        k = int(np.argmax(dist))
+        chosen.append(k)
+        dist = np.minimum(dist, np.linalg.norm(feat - feat[k], axis=1))
+    return np.sort(cand[chosen])
+
+
+def estimate_uniform_scale(positions: np.ndarray, marker_set: MarkerSet) -> float:
+    """Subject height over template height, from the vertical extent of the markers.
+
+    ``positions (F, M, 3)`` are the trial's samples of ``marker_set``'s markers (same order). The
+    template's extent is that of the same markers in its zero pose. Returns 1 if fewer than two markers
+    are ever seen.
+    """
+    model = marker_set.positions(marker_set.skeleton.zero_pose())[0]  # (M, 3)
+    seen = np.isfinite(positions[..., 2]).any(axis=0)
+    if seen.sum() < 2:
+        return 1.0
+    ext_model = np.ptp(model[seen, 2])
+    if ext_model < 1e-6:
+        return 1.0
+    z = positions[:, seen, 2]
+    with _quiet_nan():
+        ext = np.nanmax(z, axis=1) - np.nanmin(z, axis=1)
+    full = np.isfinite(z).sum(axis=1) >= max(2, int(0.8 * seen.sum()))
+    ext = ext[full] if full.any() else ext[np.isfinite(ext)]
+    return float(np.median(ext) / ext_model) if ext.size else 1.0
+
+
+# --- poses by damped least squares ---------------------------------------------------------------
+def _root_yaw_dof(skeleton: Skeleton) -> int | None:
+    """Index of the root rotation DOF closest to the world vertical, if any."""
+    best, score = None, 0.9
+    for r in skeleton.roots:
+        sl = skeleton.dof_slice(r)
+        R = skeleton.rest_rotations[r]
+        for i in range(sl.start, sl.stop):
+            if skeleton.dof_is_rotation[i]:
+                s = abs(float((R @ skeleton.dof_axis[i])[2]))
+                if s > score:
+                    best, score = i, s
+                    break
+    return best
+
+
+def _root_dofs(skeleton: Skeleton) -> np.ndarray:
+    return np.array([i for r in skeleton.roots for i in range(*skeleton.dof_slice(r).indices(skeleton.n_dofs))],
+                    dtype=int)
+
+
+def _lm(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, w: np.ndarray, y: np.ndarray,
+        q: np.ndarray, active: np.ndarray, iterations: int, pose_prior: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
+    """Levenberg–Marquardt on ``q (K, D)`` over the ``active`` DOFs; ``w (K, M)`` weights, ``y (K, M, 3)``.
+
+    Returns the poses and each frame's final weighted cost ``(K,)``. Limits are kept by clipping.
+    """
+    K = q.shape[0]
+    lam = np.full(K, 1e-2)
+    yz = np.nan_to_num(y)
+
+    def cost(qq):
+        x = point_jacobian(skeleton, qq, joints, offsets)[0]
+        return np.einsum("km,kmc->k", w, (x - yz) ** 2) + pose_prior * np.sum(qq[:, active] ** 2, axis=1)
+
+    c = cost(q)
+    A_idx = np.asarray(active)
+    for _ in range(iterations):
+        x, J = point_jacobian(skeleton, q, joints, offsets)  # (K, M, 3), (K, M, 3, D)
+        Ja = J[..., A_idx]
+        r = (yz - x) * np.sqrt(w)[..., None]
+        Jw = Ja * np.sqrt(w)[..., None, None]
+        Jf = Jw.reshape(K, -1, A_idx.size)
+        H = np.einsum("kra,krb->kab", Jf, Jf) + pose_prior * np.eye(A_idx.size)
+        g = np.einsum("kra,kr->ka", Jf, r.reshape(K, -1)) - pose_prior * q[:, A_idx]
+        diag = np.einsum("kaa->ka", H)
+        step = np.linalg.solve(H + lam[:, None, None] * (np.eye(A_idx.size) * (diag[:, None, :] + 1e-6)),
+                               g[..., None])[..., 0]
+        q_new = q.copy()
+        q_new[:, A_idx] += step
+        q_new = skeleton.clip_to_limits(q_new)
+        c_new = cost(q_new)
+        better = c_new < c
+        q[better] = q_new[better]
+        c[better] = c_new[better]
+        lam = np.where(better, lam * 0.3, lam * 10.0).clip(1e-7, 1e7)
+        if np.all(np.abs(step).max(axis=1) < 1e-7):
+            break
+    return q, c
+
+
+def fit_poses(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, weights: np.ndarray,
+              y: np.ndarray, *, iterations: int = 60, retry_rms: float = 0.01) -> np.ndarray:
+    """Poses ``q (K, D)`` fitting markers ``y (K, M, 3)`` (NaN gaps) by damped least squares.
+
+    ``joints (M,)``, ``offsets (M, 3)`` place the markers; ``weights (M,)``. The root is first placed
+    from four headings (the best kept), then every DOF is solved. A frame whose RMS residual stays
+    above ``retry_rms`` (m) and twice the median (a local minimum, typically an arm folded the wrong
+    way) is solved again from the poses of the frames that fit best (:func:`reseed_frames`). A small,
+    self-contained solver for the calibration's starting poses; ``retarget.ik`` is the production one.
+    """
+    K, M = y.shape[:2]
+    vis = np.isfinite(y[..., 0])
+    w = vis * np.asarray(weights, float)[None]
+    q = skeleton.zero_pose(K)
+    root = _root_dofs(skeleton)
+    yaw = _root_yaw_dof(skeleton)
+    trans = [i for i in root if not skeleton.dof_is_rotation[i]]
+    best_q, best_c = None, None
+    for heading in ((0.0, 0.5 * np.pi, np.pi, -0.5 * np.pi) if yaw is not None else (0.0,)):
+        qq = q.copy()
+        if yaw is not None:
+            qq[:, yaw] = heading
+        xr = point_jacobian(skeleton, qq[:1], joints, offsets)[0][0]
+        for k in range(K):
+            if not vis[k].any():
+                continue
+            d = np.nanmean(y[k, vis[k]], axis=0) - xr[vis[k]].mean(axis=0)
+            for i in trans:
+                qq[k, i] += float(d @ skeleton.dof_axis[i])
+        qq, c = _lm(skeleton, joints, offsets, w, y, qq, root, 15)
+        if best_q is None:
+            best_q, best_c = qq, c
+        else:
+            better = c < best_c
+            best_q[better], best_c[better] = qq[better], c[better]
+    q, c = _lm(skeleton, joints, offsets, w, y, best_q, np.arange(skeleton.n_dofs), iterations)
+    q, _ = reseed_frames(skeleton, joints, offsets, w, y, q, c, iterations=iterations, retry_rms=retry_rms)
+    return q
+
+
+def reseed_frames(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, w: np.ndarray, y: np.ndarray,
+                  q: np.ndarray, cost: np.ndarray | None = None, *, iterations: int = 60, retry_rms: float = 0.01,
+                  n_seeds: int = 8) -> tuple[np.ndarray, np.ndarray]:
+    """Solve again the frames stuck in a local minimum, from the poses of the frames that fit.
+
+    A frame is stuck when its weighted RMS residual exceeds both ``retry_rms`` (m) and twice the median
+    over the frames. Its seeds are the ``n_seeds`` well-fitting frames of the most similar posture
+    (centroid-relative marker configuration), with the stuck frame's own root placement. ``w (K, M)``
+    are per-sample weights (0 at gaps). Returns the poses and the indices of the frames that improved.
+    """
+    if cost is None:
+        x = point_jacobian(skeleton, q, joints, offsets)[0]
+        cost = np.einsum("km,kmc->k", w, (x - np.nan_to_num(y)) ** 2)
+    cost = np.array(cost, dtype=float)
+    rms = np.sqrt(cost / np.maximum(w.sum(axis=1), 1e-12))
+    limit = max(retry_rms, 2.0 * float(np.median(rms)))
+    bad = np.flatnonzero(rms > limit)
+    good = np.flatnonzero(rms <= limit)
+    improved = []
+    if not (bad.size and good.size):
+        return q, np.array(improved, dtype=int)
+    q = q.copy()
+    vis = w > 0
+    rel = _centred(y)
+    root = _root_dofs(skeleton)
+    for k in bad:
+        common = vis[k][None] & vis[good]
+        d = np.sqrt(np.nansum(np.where(common[..., None], (rel[good] - rel[k]) ** 2, 0.0), axis=(1, 2))
+                    / np.maximum(common.sum(axis=1), 1))
+        seeds = good[np.argsort(d)[:n_seeds]]
+        trials = q[seeds].copy()
+        trials[:, root] = q[k, root]
+        n = len(seeds)
+        tq, tc = _lm(skeleton, joints, offsets, np.repeat(w[k:k + 1], n, 0), np.repeat(y[k:k + 1], n, 0), trials,
+                     np.arange(skeleton.n_dofs), iterations)
+        i = int(np.argmin(tc))
+        if tc[i] < 0.8 * cost[k]:
+            q[k] = tq[i]
+            improved.append(int(k))
+    return q, np.array(improved, dtype=int)
+
+
+def track_trial(marker_set: MarkerSet, trajectories: Trajectories, *, max_frames: int = 1500,
+                log: Callable[[str], None] | None = None) -> np.ndarray | None:
+    """Poses ``q (F, D)`` of the whole trial by ``retarget.ik``, tracking frame to frame.
+
+    Each frame starts from the previous one, which avoids the local minima a cold start can fall into
+    on a far-flung range-of-motion posture. Trials longer than ``max_frames`` are tracked at a reduced
+    rate; the rows of frames not tracked are NaN. ``trajectories`` must hold ``marker_set``'s markers
+    in its order. Returns None if ``retarget.ik`` is not importable or fails.
+    """
+    say = log or (lambda _msg: None)
+    try:
+        from retarget.ik import IKOptions, MarkerIK
+    except ImportError:
+        return None
+    try:
+        ik = MarkerIK(marker_set, options=IKOptions(), log=say)
+        F = trajectories.n_frames
+        stride = max(1, math.ceil(F / max_frames))
+        keep = np.arange(0, F, stride)
+        sub = Trajectories(trajectories.names, trajectories.positions[keep], trajectories.rate / stride)
+        q = np.full((F, marker_set.skeleton.n_dofs), np.nan)
+        q[keep] = np.asarray(ik.solve(sub).q, dtype=float)
+        if not np.all(np.isfinite(q[keep])):
+            return None
+        return q
+    except Exception as exc:  # noqa: BLE001 - the IK is another module's; never let it sink calibration
+        say(f"retarget.ik failed ({type(exc).__name__}: {exc}); using the built-in solver")
+        return None
+
+
+# --- the joint problem ---------------------------------------------------------------------------
+def _joint_problem(model: CalibrationModel, y: np.ndarray, w: np.ndarray, s_uniform: float,
+                   offsets0: np.ndarray, opts: CalibrationOptions) -> JointProblem:
+    """The priors as a linear residual ``A θ − b`` and the bounds, for ``θ = (scale (S), offsets (3M))``."""
+    sk = model.skeleton
+    S, M = model.n_scales, model.marker_set.n_markers
+    P = S + 3 * M
+    Bm = model.body_scale_matrix()[model.marker_set.joints]  # (M, S)
+    rows_A, rows_b = [], []
+    # offsets near their nominal placement scaled with the body: (o − (B s) o⁰) / σₒ
+    A_o = np.zeros((3 * M, P))
+    A_o[:, S:] = np.eye(3 * M)
+    A_o[:, :S] = -(offsets0.reshape(M, 3, 1) * Bm[:, None, :]).reshape(3 * M, S)
+    rows_A.append(A_o / opts.offset_prior)
+    rows_b.append(np.zeros(3 * M))
+    # scales near the uniform scale
+    sig_s = opts.scale_prior * s_uniform
+    rows_A.append(np.hstack([np.eye(S), np.zeros((S, 3 * M))]) / sig_s)
+    rows_b.append(np.full(S, s_uniform / sig_s))
+    if opts.symmetry is not None:
+        pairs = model.symmetric_pairs()
+        A_y = np.zeros((len(pairs), P))
+        for r, (i, k) in enumerate(pairs):
+            A_y[r, i], A_y[r, k] = 1.0, -1.0
+        rows_A.append(A_y / (opts.symmetry * s_uniform))
+        rows_b.append(np.zeros(len(pairs)))
+    if opts.chain_prior is not None:
+        pairs = model.chain_pairs()
+        A_c = np.zeros((len(pairs), P))
+        for r, (i, k) in enumerate(pairs):
+            A_c[r, i], A_c[r, k] = 1.0, -1.0
+        rows_A.append(A_c / (opts.chain_prior * s_uniform))
+        rows_b.append(np.zeros(len(pairs)))
+    o_nom = (offsets0 * s_uniform).ravel()
+    lo, hi = opts.scale_bounds
+    D = sk.n_dofs
+    pose = np.diag(np.where(sk.dof_is_rotation, opts.pose_prior, 0.0))
+    if opts.spine_coupling is not None:
+        for i, k, sign in model.coupled_dofs():
+            v = np.zeros(D)
+            v[i], v[k] = 1.0, -sign
+            pose += np.outer(v, v) / opts.spine_coupling ** 2
+    return JointProblem(
+        y=np.nan_to_num(y), w=w, noise=opts.noise, prior_A=np.vstack(rows_A), prior_b=np.concatenate(rows_b),
+        pose_prior=pose, q_lower=sk.lower, q_upper=sk.upper,
+        theta_lower=np.concatenate([np.full(S, lo * s_uniform), o_nom - opts.offset_bound]),
+        theta_upper=np.concatenate([np.full(S, hi * s_uniform), o_nom + opts.offset_bound]))
+
+
+def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
+              options: CalibrationOptions = CalibrationOptions()) -> CalibrationResult:
+    """Fit the segment lengths and marker offsets of ``marker_set.skeleton`` to a trial.
+
+    Parameters
+    ----------
+    trajectories : Trajectories
+        A static pose or a range-of-motion trial, metres, Z up. Markers it has that the marker set
+        does not are ignored; markers of the set it lacks keep their (scaled) nominal placement.
+    marker_set : MarkerSet
+        The template: skeleton, and for each marker its joint, nominal offset and weight.
+    options : CalibrationOptions
+
+    Returns
+    -------
+    CalibrationResult
+    """
+    opts = options
+    say = opts.progress or (lambda _msg: None)
+    sk = marker_set.skeleton
+    names = marker_set.names
+    present = [n for n in names if n in trajectories.names]
+    if len(present) < 3:
+        raise SpecificationError(
+            f"the trial shares only {len(present)} marker(s) with the marker set "
+            f"({', '.join(present) or 'none'}); trial markers: {', '.join(trajectories.names[:12])}"
+            f"{' …' if trajectories.n_markers > 12 else ''}; marker set: {', '.join(names[:12])}"
+            f"{' …' if len(names) > 12 else ''}")
+    warnings: list[str] = []
+    absent = [n for n in names if n not in trajectories.names]
+    if absent:
+        warnings.append(f"{len(absent)} marker(s) of the set are not in the trial and keep their nominal "
+                        f"placement: {', '.join(absent)}")
+    ignored = [n for n in trajectories.names if n not in names]
+    Y_all = np.full((trajectories.n_frames, len(names), 3), np.nan)
+    for m, n in enumerate(names):
+        if n in trajectories.names:
+            Y_all[:, m] = trajectories.positions[:, trajectories.index(n)]
+    never = [names[m] for m in range(len(names))
+             if names[m] in trajectories.names and not np.isfinite(Y_all[:, m, 0]).any()]
+    if never:
+        warnings.append(f"marker(s) never seen in the trial keep their nominal placement: {', '.join(never)}")
+
+    model = CalibrationModel(sk, marker_set)
+    template_height = opts.template_height or _template_height(marker_set)
+    if opts.height is not None:
+        s_uniform = opts.height / template_height
+    else:
+        s_uniform = estimate_uniform_scale(Y_all, marker_set)
+    s_uniform = float(np.clip(s_uniform, 0.3, 3.0))
+    say(f"uniform starting scale {s_uniform:.3f} ({'from the given height' if opts.height else 'from the markers'}"
+        f"; template {template_height:.2f} m -> subject {s_uniform * template_height:.2f} m)")
+
+    static = is_static(Y_all) if opts.static is None else bool(opts.static)
+    median = static and opts.frames is None
+    if opts.frames is not None:
+        frames = np.asarray(sorted(set(int(f) for f in opts.frames)), dtype=int)
+        if frames.size == 0 or frames.min() < 0 or frames.max() >= trajectories.n_frames:
+            raise SpecificationError(f"frames must be indices in [0, {trajectories.n_frames}), got {list(opts.frames)}")
+    elif median:
+        frames = np.array([trajectories.n_frames // 2])
+    positive = marker_set.weights[marker_set.weights > 0]
+    wm = marker_set.weights / (float(positive.mean()) if positive.size else 1.0)
+
+    # starting poses on the uniformly scaled template: track the trial with retarget.ik (and choose
+    # the frames in joint space from that tracking), else choose in marker space and solve them here
+    t0 = time.perf_counter()
+    start_sk = model.scaled_skeleton(np.full(model.n_scales, s_uniform))
+    start_ms = MarkerSet(start_sk, tuple(
+        MarkerSpec(m.name, m.joint, tuple(np.asarray(m.offset) * s_uniform), m.weight) for m in marker_set.markers))
+    tracked = None
+    if opts.initial_poses in ("auto", "ik"):
+        if median:
+            with _quiet_nan():
+                Y_med = np.nanmedian(Y_all, axis=0)[None]
+            tracked = track_trial(start_ms, Trajectories(names, Y_med, trajectories.rate), log=say)
+        else:
+            tracked = track_trial(start_ms, Trajectories(names, Y_all, trajectories.rate), log=say)
+        if tracked is None and opts.initial_poses == "ik":
+            warnings.append("retarget.ik is not available; starting poses from the built-in solver")
+    if median:
+        with _quiet_nan():
+            Y = np.nanmedian(Y_all, axis=0)[None]
+    else:
+        if opts.frames is None:
+            frames = select_frames(Y_all, opts.n_frames, poses=tracked, skeleton=sk)
+        Y = Y_all[frames]
+    K, M = Y.shape[:2]
+    vis = np.isfinite(Y[..., 0])
+    W = vis * wm[None]
+    if tracked is not None and not np.all(np.isfinite(tracked[0 if median else frames])):
+        tracked = None  # explicit frames the subsampled tracking skipped
+    if tracked is not None:
+        source = "retarget.ik, tracking the trial"
+        q0 = tracked[[0]] if median else tracked[frames]
+        q0, _ = reseed_frames(start_sk, start_ms.joints, start_ms.offsets, W, Y, q0)
+    else:
+        source = "own damped least squares"
+        q0 = fit_poses(start_sk, start_ms.joints, start_ms.offsets, wm, Y)
+    say(f"{'static trial: median posture' if median else f'{K} frames'} of {trajectories.n_frames}"
+        f"{' chosen in joint space' if tracked is not None and not median and opts.frames is None else ''}; "
+        f"{len(present)} of {M} markers in the trial")
+    say(f"starting poses ({source}) in {time.perf_counter() - t0:.1f} s")
+
+    say(f"solving the joint problem: {K * sk.n_dofs} pose, {model.n_scales} length and {3 * M} offset unknowns")
+    pb = _joint_problem(model, Y, W, s_uniform, marker_set.offsets, opts)
+    theta0 = np.concatenate([np.full(model.n_scales, s_uniform), (marker_set.offsets * s_uniform).ravel()])
+    solve = solve_joint_ipopt if opts.solver == "ipopt" else solve_joint
+    first = {"max_iter": min(15, opts.max_iter)} | ({} if opts.solver == "ipopt" else {"tol": 1e-4})
+    # a short first solve; then frames stuck in a local minimum (an arm folded the wrong way) are
+    # re-seeded on the geometry found so far, from the frames that fit; then the full solve
+    sol = solve(model, pb, q0, theta0, **first)
+    for _round in range(2):
+        sk_now = model.scaled_skeleton(sol.theta[:model.n_scales])
+        off_now = sol.theta[model.n_scales:].reshape(M, 3)
+        q_new, improved = reseed_frames(sk_now, marker_set.joints, off_now, W, Y, sol.q, retry_rms=3 * opts.noise)
+        if improved.size == 0:
+            break
+        say(f"re-seeded {improved.size} frame(s) stuck in a local minimum")
+        sol = solve(model, pb, q_new, sol.theta, **first)
+    sol = solve(model, pb, sol.q, sol.theta, max_iter=opts.max_iter)
+    say(f"{opts.solver}: {sol.status} after {sol.iterations} iterations, {sol.seconds:.1f} s")
+    if not sol.converged:
+        warnings.append(f"the solver stopped without converging ({sol.status}); the result may be poor")
+    q = sol.q
+    scale, offsets = sol.theta[:model.n_scales], sol.theta[model.n_scales:].reshape(M, 3).copy()
+    B = model.body_scale_matrix()
+    body_scales = B @ scale
+    unseen = ~vis.any(axis=0)
+    prior_offsets = marker_set.offsets * body_scales[marker_set.joints][:, None]
+    offsets[unseen] = prior_offsets[unseen]
+    subject = model.scaled_skeleton(scale, name=sk.name)
+    subject_ms = MarkerSet(subject, tuple(
+        MarkerSpec(m.name, m.joint, tuple(o), m.weight) for m, o in zip(marker_set.markers, offsets)))
+
+    # residuals at the frames used
+    x = model.marker_positions(q, scale, offsets)
+    err = np.linalg.norm(x - Y, axis=-1)  # (K, M) NaN at gaps
+    with _quiet_nan():
+        per_marker = np.sqrt(np.nanmean(err ** 2, axis=0))
+        per_frame = np.sqrt(np.nanmean(err ** 2, axis=1))
+        rms = float(np.sqrt(np.nanmean(err[vis] ** 2)))
+
+    # identifiability: standard deviations from the data alone (poses profiled out) and with the priors
+    sigma = max(rms / math.sqrt(3.0), 5e-4)  # per-coordinate noise from the 3-D RMS
+    theta = np.concatenate([scale, offsets.ravel()])
+    info = shape_information(model, pb.y, W, q, theta)
+    prior_info = pb.prior_A.T @ pb.prior_A  # the priors' information (they are divided by their σ)
+    sd_data = parameter_sd(info, sigma)
+    sd_post = np.sqrt(np.clip(np.diag(np.linalg.inv(info / sigma ** 2 + prior_info)), 0, None))
+    sd_prior = np.sqrt(np.clip(np.diag(np.linalg.inv(prior_info)), 0, None))
+    L0 = model.nominal_lengths()
+    S = model.n_scales
+    len_data, len_post, len_prior = sd_data[:S] * L0, sd_post[:S] * L0, sd_prior[:S] * L0
+    off_data = sd_data[S:].reshape(M, 3).max(axis=1)
+    off_post = sd_post[S:].reshape(M, 3).max(axis=1)
+    off_prior = sd_prior[S:].reshape(M, 3).max(axis=1)
+    off_data[unseen] = np.inf
+    if static:
+        # one posture: nothing is determined by the data alone; say which the priors hold on their own
+        und_len = [model.length_names[i] for i in range(S) if len_post[i] > 0.7 * len_prior[i]]
+        und_off = [names[m] for m in range(M) if unseen[m] or off_post[m] > 0.7 * off_prior[m]]
+    else:
+        und_len = [model.length_names[i] for i in range(S) if not len_data[i] <= opts.undetermined_tol]
+        und_off = [names[m] for m in range(M) if not off_data[m] <= opts.undetermined_tol]
+
+    structural = _structural_gaps(sk, marker_set, vis.any(axis=0))
+    q_range = np.ptp(q, axis=0) if K > 1 else np.zeros(sk.n_dofs)
+    still = []
+    if K > 1:
+        for j in range(sk.n_joints):
+            sl = sk.dof_slice(j)
+            rot = [i for i in range(sl.start, sl.stop) if sk.dof_is_rotation[i]]
+            if rot and sk.parents[j] >= 0 and np.degrees(q_range[rot]).max() < opts.still_tol_deg:
+                still.append(sk.joint_names[j])
+    if static:
+        warnings.append(
+            "static trial: one posture cannot separate a segment's length from where its markers sit along "
+            "it, nor locate joint centres functionally; lengths and offsets come from the markers' spread "
+            "through the marker set's nominal placements (scaled with each segment), so they are as good "
+            "as those placements. Not informed even that way (held at the uniform scale / nominal offset): "
+            f"lengths {_names(und_len)}; offsets {_names(und_off)}. Calibrate from a range-of-motion trial "
+            "(every joint moved) to determine them.")
+    else:
+        if still:
+            warnings.append(f"joint(s) that never move (< {opts.still_tol_deg:g}° over the frames used): "
+                            f"{_names(still)}; lengths and offsets next to them rest on the priors")
+        if und_len:
+            warnings.append(f"segment length(s) the trial does not determine (data-only σ > "
+                            f"{opts.undetermined_tol * 1e3:g} mm), held by the priors: {_names(und_len)}")
+        if und_off:
+            warnings.append(f"marker offset(s) the trial does not determine (data-only σ > "
+                            f"{opts.undetermined_tol * 1e3:g} mm), held by the priors: {_names(und_off)}")
+    warnings.extend(structural)
+
+    lengths = np.linalg.norm(subject.offsets[model.length_joints], axis=1)
+    report = {
+        "trial": {"frames": trajectories.n_frames, "rate": trajectories.rate,
+                  "source_units": trajectories.source_units, "source_up": trajectories.source_up,
+                  "markers_used": present, "markers_ignored": ignored, "markers_absent": absent},
+        "static": bool(static),
+        "frames_used": "median of all frames" if median else [int(f) for f in frames],
+        "uniform_scale": s_uniform,
+        "initial_poses": source,
+        "scales": {n: float(v) for n, v in zip(model.length_names, scale)},
+        "lengths_m": {n: float(v) for n, v in zip(model.length_names, lengths)},
+        "length_sd_mm": {n: _finite_mm(v) for n, v in zip(model.length_names, len_post)},
+        "length_sd_data_mm": {n: _finite_mm(v) for n, v in zip(model.length_names, len_data)},
+        "offset_sd_mm": {n: _finite_mm(v) for n, v in zip(names, off_post)},
+        "offset_sd_data_mm": {n: _finite_mm(v) for n, v in zip(names, off_data)},
+        "offset_change_mm": {n: float(1e3 * np.linalg.norm(offsets[m] - prior_offsets[m]))
+                             for m, n in enumerate(names)},
+        "residuals": {
+            "rms_mm": 1e3 * rms,
+            "max_mm": float(1e3 * np.nanmax(err)) if np.isfinite(err).any() else None,
+            "per_marker_rms_mm": {n: _finite_mm(v) for n, v in zip(names, per_marker)},
+            "per_frame_rms_mm": [_finite_mm(v) for v in per_frame],
+        },
+        "undetermined": {"lengths": und_len, "offsets": und_off, "still_joints": still},
+        "solver": {"method": opts.solver, "status": sol.status, "iterations": sol.iterations,
+                   "seconds": sol.seconds, "converged": sol.converged, "cost": sol.cost,
+                   "unknowns": int(K * sk.n_dofs + model.n_scales + 3 * M)},
+        "options": {k: v for k, v in _options_dict(opts).items()},
+        "warnings": list(warnings),
+    }
+    say(f"calibration residual RMS {1e3 * rms:.1f} mm; {len(und_len)} length(s), {len(und_off)} offset(s) "
+        "undetermined")
+    return CalibrationResult(subject, subject_ms, report, warnings, q, frames, body_scales)
+
+
+# --- helpers for the report ---------------------------------------------------------------------
+class _quiet_nan:
+    """Silence numpy's 'mean of empty slice' RuntimeWarnings (all-NaN columns are expected: gaps)."""
+
+    def __enter__(self):
+        import warnings
+
+        self._cm = warnings.catch_warnings()
+        self._cm.__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return self
+
+    def __exit__(self, *exc):
+        return self._cm.__exit__(*exc)
+
+
+def _names(items: Sequence[str], limit: int = 12) -> str:
+    """A readable list: the first ``limit`` names, then how many in all."""
+    items = list(items)
+    if not items:
+        return "none"
+    if len(items) <= limit:
+        return ", ".join(items)
+    return ", ".join(items[:limit]) + f", … ({len(items)} in all)"
+
+
+def _finite_mm(v: float) -> float | None:
+    v = float(v)
+    return 1e3 * v if math.isfinite(v) and v < 1e3 else None
+
+
+def _options_dict(opts: CalibrationOptions) -> dict:
+    out = {}
+    for k in ("n_frames", "static", "height", "template_height", "noise", "offset_prior", "scale_prior", "scale_bounds",
+              "offset_bound", "symmetry", "chain_prior", "spine_coupling", "pose_prior", "undetermined_tol", "still_tol_deg", "max_iter",
+              "solver", "initial_poses"):
+        v = getattr(opts, k)
+        out[k] = list(v) if isinstance(v, tuple) else v
+    out["frames"] = None if opts.frames is None else [int(f) for f in opts.frames]
+    return out
+
+
+def _template_height(marker_set: MarkerSet) -> float:
+    """Vertical extent (m) of the template's markers in its zero pose."""
+    x = marker_set.positions(marker_set.skeleton.zero_pose())[0]
+    return float(np.ptp(x[:, 2])) if len(x) else 1.0
+
+
+def _structural_gaps(sk: Skeleton, ms: MarkerSet, seen: np.ndarray) -> list[str]:
+    """Warnings from counting markers: segments and DOFs no seen marker can inform."""
+    count = np.bincount(ms.joints[seen], minlength=sk.n_joints)
+    below = sk.ancestors[:, :].T.astype(int) @ count  # markers on each joint's subtree
+    out = []
+    blind_dofs = [sk.joint_names[j] for j in range(sk.n_joints) if sk.joint_dofs[j] and below[j] == 0]
+    if blind_dofs:
+        out.append(f"no marker on or beyond joint(s) {', '.join(blind_dofs)}: their DOFs and the lengths of "
+                   "the segments that end there are not observed (kept at the prior / zero)")
+    return out
+
+
+# --- writing the subject -------------------------------------------------------------------------
+def subject_rig_dict(result: CalibrationResult, *, sites=(), description: str = "",
+                     meta: dict | None = None, template_meta: dict | None = None) -> dict:
+    """The subject as a rig JSON structure (:func:`mocap.rigs.rig_to_dict`), sites scaled with their bodies.
+
+    The calibration's residuals, scales and warnings go in ``meta["calibration"]``.
+    """
+    from mocap.rigs import Site, rig_to_dict
+
+    sk = result.skeleton
+    scaled_sites = tuple(Site(s.name, s.joint, tuple(np.asarray(s.offset, float) *
+                                                    result.body_scales[sk.joint_index(s.joint)]))
+                         for s in sites)
+    rep = result.report
+    calib = {
+        "residual_rms_mm": rep["residuals"]["rms_mm"],
+        "residual_max_mm": rep["residuals"]["max_mm"],
+        "per_marker_rms_mm": rep["residuals"]["per_marker_rms_mm"],
+        "uniform_scale": rep["uniform_scale"],
+        "scales": rep["scales"],
+        "static": rep["static"],
+        "frames_used": rep["frames_used"],
+        "undetermined": rep["undetermined"],
+        "warnings": list(result.warnings),
+    }
+    m = dict(meta or {})
+    m["calibration"] = calib
+    d = rig_to_dict(sk, result.marker_set, scaled_sites, description=description or
+                    f"{sk.name} calibrated by retarget calibrate", meta=m)
+    for key in ("rest_pose", "forward"):
+        if template_meta and template_meta.get(key):
+            d[key] = template_meta[key]
+    return d
+
+
+def save_subject(result: CalibrationResult, path, *, sites=(), description: str = "", meta: dict | None = None,
+                 template_meta: dict | None = None) -> None:
+    """Write the subject rig JSON atomically (loadable by :func:`mocap.rigs.rig_from_file`)."""
+    import json
+
+    from mocap.atomic import atomic_write_text
+
+    d = subject_rig_dict(result, sites=sites, description=description, meta=meta, template_meta=template_meta)
+    atomic_write_text(path, json.dumps(d, indent=1, allow_nan=False) + "\n")

@@ -1,0 +1,166 @@
+"""Per-frame inverse kinematics that moves a few points (feet, hands, a tool) and little else.
+
+:class:`PointIK` builds one CasADi problem per (skeleton, points, free DOFs) and solves it frame after
+frame with new parameters — no rebuilding. With ``q`` the free DOFs and ``Δ = q − q_ref`` the
+correction of the pose it starts from::
+
+    minimise   Σᵢ w_refᵢ Δᵢ²  +  w_smooth ‖Δ − Δ_prev‖²  +  Σₚ w_targetₚ ‖xₚ(q) − targetₚ‖²
+    subject to z_lowerₚ ≤ xₚ(q)_z ≤ z_upperₚ      (floor: contact → 0 ≤ z ≤ 0, free → 0 ≤ z)
+               lower ≤ q ≤ upper                   (the joint limits, hard)
+
+Penalising the *change* of the correction (not of the pose) smooths the corrections without lagging
+the motion, and leaves a pose that already meets every target untouched. DOFs that do not move any
+point are not variables; they stay at ``q_ref``.
+
+``point_positions`` is a named :class:`casadi.Function` (``q`` -> ``x``) of the points' world positions,
+built from the same joint transforms as :func:`mocap.kinematics.forward_kinematics`.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from mocap.skeleton import Skeleton
+
+__all__ = ["PointIK", "IKFrameResult", "symbolic_point_positions"]
+
+
+class IKFrameResult(NamedTuple):
+    """q (D,) full pose; success; iterations; solved (False when the start already met everything)."""
+
+    q: np.ndarray
+    success: bool
+    iterations: int
+    solved: bool
+
+
+def _rotation(axis: np.ndarray, angle: ca.SX) -> ca.SX:
+    a = [float(v) for v in axis]
+    c, s = ca.cos(angle), ca.sin(angle)
+    K = ca.SX(np.array([[0.0, -a[2], a[1]], [a[2], 0.0, -a[0]], [-a[1], a[0], 0.0]]))
+    outer = ca.SX(np.outer(a, a))
+    return c * ca.SX.eye(3) + (1 - c) * outer + s * K
+
+
+def symbolic_point_positions(skeleton: Skeleton, q: ca.SX, point_joints: np.ndarray,
+                             point_offsets: np.ndarray) -> ca.SX:
+    """World positions ``(P, 3)`` of points on joints, symbolic in ``q (D,)``."""
+    need = np.zeros(skeleton.n_joints, bool)
+    for j in np.asarray(point_joints, int):
+        need |= skeleton.ancestors[j]
+    R: dict[int, ca.SX] = {}
+    t: dict[int, ca.SX] = {}
+    d0 = 0
+    for j in range(skeleton.n_joints):
+        dofs = skeleton.joint_dofs[j]
+        if not need[j]:
+            d0 += len(dofs)
+            continue
+        p = int(skeleton.parents[j])
+        t_local = ca.SX(skeleton.offsets[j].reshape(3, 1))
+        for k, d in enumerate(dofs):
+            if not skeleton.dof_is_rotation[d0 + k]:
+                t_local = t_local + q[d0 + k] * ca.SX(np.asarray(d.axis).reshape(3, 1))
+        Rj = ca.SX(skeleton.rest_rotations[j])
+        if p >= 0:
+            origin = R[p] @ t_local + t[p]
+            Rj = R[p] @ Rj
+        else:
+            origin = t_local
+        for k, d in enumerate(dofs):
+            if skeleton.dof_is_rotation[d0 + k]:
+                Rj = Rj @ _rotation(np.asarray(d.axis), q[d0 + k])
+        R[j], t[j] = Rj, origin
+        d0 += len(dofs)
+    rows = [(R[int(j)] @ ca.SX(np.asarray(o, float).reshape(3, 1)) + t[int(j)]).T
+            for j, o in zip(point_joints, point_offsets)]
+    return ca.vertcat(*rows)
+
+
+class PointIK:
+    """The problem of the module docstring for ``skeleton`` and the points ``(joints, offsets)``.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+    point_joints : (P,) int
+    point_offsets : (P, 3) metres in the joints' frames
+    w_ref : (D,) weight of each DOF's correction (rad⁻² or m⁻²); DOFs that move no point are dropped
+    w_smooth : weight of the change of the correction between frames
+    """
+
+    def __init__(self, skeleton: Skeleton, point_joints: np.ndarray, point_offsets: np.ndarray, *,
+                 w_ref: np.ndarray, w_smooth: float = 2.0, max_iter: int = 100, solver_options: dict | None = None):
+        self.skeleton = skeleton
+        pj = np.asarray(point_joints, int).reshape(-1)
+        po = np.asarray(point_offsets, float).reshape(-1, 3)
+        P, D = pj.size, skeleton.n_dofs
+        moves = skeleton.ancestors[pj][:, skeleton.dof_joint].any(axis=0)  # (D,) DOF moves a point
+        self.free = np.flatnonzero(moves)
+        self.n_points = P
+        n = self.free.size
+        q = ca.SX.sym("q", n)
+        q_ref = ca.SX.sym("q_ref", D)
+        delta_prev = ca.SX.sym("delta_prev", n)
+        targets = ca.SX.sym("targets", P * 3)
+        w_target = ca.SX.sym("w_target", P)
+        full = [q_ref[i] for i in range(D)]
+        for k, i in enumerate(self.free):
+            full[int(i)] = q[k]
+        q_full = ca.vertcat(*full)
+        x = symbolic_point_positions(skeleton, q_full, pj, po)  # (P, 3)
+        self.point_positions = ca.Function("point_positions", [q, q_ref], [x], ["q", "q_ref"], ["x"])
+        w = np.asarray(w_ref, float).reshape(D)[self.free]
+        delta = q - q_ref[self.free.tolist()]
+        err = x - ca.reshape(targets, 3, P).T
+        f = ca.sum1(ca.SX(w) * delta ** 2) + w_smooth * ca.sumsqr(delta - delta_prev) \
+            + ca.sum1(w_target * ca.sum2(err ** 2))
+        p = ca.vertcat(q_ref, delta_prev, targets, w_target)
+        self._p_sizes = (D, n, 3 * P, P)
+        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
+                "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "error_on_fail": False,
+                # a warm start close to the answer: start the barrier small and let it adapt
+                "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-4, "ipopt.warm_start_init_point": "yes"}
+        opts.update(solver_options or {})
+        self.solver = ca.nlpsol("point_ik", "ipopt", {"x": q, "p": p, "f": f, "g": x[:, 2]}, opts)
+        self.lower = np.asarray(skeleton.lower)[self.free]
+        self.upper = np.asarray(skeleton.upper)[self.free]
+
+    def positions(self, q_full: np.ndarray) -> np.ndarray:
+        """World positions ``(P, 3)`` of the points for one full pose ``q (D,)``."""
+        return np.asarray(self.point_positions(q_full[self.free], q_full)).reshape(self.n_points, 3)
+
+    def solve(self, q_ref: np.ndarray, *, targets: np.ndarray, w_target: np.ndarray, z_lower: np.ndarray,
+              z_upper: np.ndarray, delta_prev: np.ndarray | None = None, x0: np.ndarray | None = None,
+              tol: float = 1e-7) -> IKFrameResult:
+        """One frame. ``targets (P, 3)``, ``w_target (P,)``, ``z_lower``/``z_upper (P,)`` (±inf allowed);
+        ``delta_prev (n_free,)`` the previous frame's correction; ``x0`` a start for the free DOFs."""
+        q_ref = np.asarray(q_ref, float)
+        n = self.free.size
+        dp = np.zeros(n) if delta_prev is None else np.asarray(delta_prev, float)
+        targets = np.asarray(targets, float).reshape(self.n_points, 3)
+        w_target = np.asarray(w_target, float).reshape(self.n_points)
+        x_ref = self.positions(q_ref)
+        z = x_ref[:, 2]
+        meets = (np.all(z >= z_lower - tol) and np.all(z <= z_upper + tol)
+                 and np.all(w_target * np.sum((x_ref - targets) ** 2, axis=1) < 1e-12)
+                 and np.all(np.abs(dp) < 1e-12))
+        if meets:
+            return IKFrameResult(q_ref.copy(), True, 0, False)
+        start = np.clip(q_ref[self.free] + dp if x0 is None else x0, self.lower, self.upper)
+        p = np.concatenate([q_ref, dp, targets.reshape(-1), w_target])
+        sol = self.solver(x0=start, p=p, lbx=self.lower, ubx=self.upper, lbg=z_lower, ubg=z_upper)
+        stats = self.solver.stats()
+        q = q_ref.copy()
+        q[self.free] = np.clip(np.asarray(sol["x"]).reshape(-1), self.lower, self.upper)
+        # IPOPT may stop on a tiny search direction at a solution it cannot improve: accept it when
+        # the floor constraints hold
+        g = np.asarray(sol["g"]).reshape(-1)
+        feasible = bool(np.all(g >= z_lower - 1e-6) and np.all(g <= z_upper + 1e-6))
+        ok = bool(stats.get("success", False)) or (
+            stats.get("return_status") in ("Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
+            and feasible)
+        return IKFrameResult(q, ok, int(stats.get("iter_count", 0)), True)

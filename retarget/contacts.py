@@ -1,0 +1,281 @@
+"""Foot contacts: which points of a skeleton touch the floor, and when.
+
+**Contact points** (:func:`foot_points`) are points on the soles, per side: the ``heel``, the ``ball``
+and the ``toe`` tip. A rig's sites are used where they exist (``heel_sole_l``, ``l_toe_sole``,
+``Left_toe_tip`` …); otherwise the ankle joint gives the heel and the toe joint (or the ankle's end
+site) the ball, each *dropped* onto the sole plane of the rest pose, and the toe's end site gives the
+tip. Every point is moved onto that plane, so all of them touch the floor when the foot stands flat.
+The sole plane is the floor (z = 0) when the rest pose stands on it — its lowest foot joint a little
+above z = 0, as in the built-in rigs — and otherwise the height of the lowest foot joint (a BVH
+skeleton drawn around its root).
+
+**Detection** (:func:`detect_contacts`) uses height above the floor and speed, with hysteresis: a point
+*enters* contact when it is lower than ``height`` and slower than ``speed`` (the slower of its
+backward and forward differences), and *leaves* it when it rises above ``height · exit_height_factor``,
+moves faster than ``speed · exit_factor`` or has crept ``max_drift`` from where it landed (a foot
+rolling over a point moves it slowly and close to the floor). Gaps shorter than
+``min_gap`` are closed and contacts shorter than ``min_duration`` dropped. Thresholds are given for a
+leg 0.85 m long and scaled with the skeleton (``size``), so a figure read in the wrong units still
+gets its contacts. The floor is estimated per point as a low percentile of its height, unless given.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from mocap.errors import SpecificationError
+from mocap.skeleton import Skeleton
+
+__all__ = [
+    "ContactPoint",
+    "ContactOptions",
+    "foot_points",
+    "is_standing",
+    "leg_length",
+    "detect_contacts",
+    "point_speeds",
+    "contact_phases",
+    "REFERENCE_LEG_LENGTH",
+]
+
+ROLES = ("heel", "ball", "toe")
+#: Leg length (hip to ankle, metres) the default thresholds are given for.
+REFERENCE_LEG_LENGTH = 0.85
+
+
+@dataclass(frozen=True)
+class ContactPoint:
+    """A sole point: ``offset`` (metres) in the frame of ``joint``; ``side`` ``l``/``r``; ``role`` in
+    ``heel``, ``ball``, ``toe``; ``source`` says whether it is a rig site or derived from joints;
+    ``on_sole`` whether it was placed on the sole plane (False: a joint centre, at some height above
+    the floor when the foot stands)."""
+
+    name: str
+    joint: int
+    offset: tuple[float, float, float]
+    side: str
+    role: str
+    source: str = "site"
+    on_sole: bool = True
+
+
+@dataclass(frozen=True)
+class ContactOptions:
+    """Detection thresholds (see the module docstring); lengths for a 0.85 m leg."""
+
+    height: float = 0.025
+    speed: float = 0.15
+    exit_factor: float = 1.5
+    exit_height_factor: float = 1.25
+    max_drift: float = 0.02
+    min_duration: float = 0.05
+    min_gap: float = 0.05
+    floor_percentile: float = 5.0
+
+    def __post_init__(self) -> None:
+        for name in ("height", "speed", "min_duration", "min_gap"):
+            if not getattr(self, name) >= 0:
+                raise SpecificationError(f"contact option {name} must be >= 0, got {getattr(self, name)}")
+        for name in ("exit_factor", "exit_height_factor"):
+            if getattr(self, name) < 1:
+                raise SpecificationError(f"contact option {name} must be >= 1, got {getattr(self, name)}")
+
+
+def leg_length(skeleton: Skeleton, labels: dict, positions: np.ndarray | None = None) -> float:
+    """Mean hip→knee→ankle length of the two legs (metres; rest pose unless ``positions (J, 3)``);
+    0 without legs."""
+    from retarget.rest_alignment import rest_pose
+
+    p = rest_pose(skeleton)[0] if positions is None else positions
+    out = []
+    for s in "lr":
+        keys = [f"hip_{s}", f"knee_{s}", f"ankle_{s}"]
+        if all(k in labels for k in keys):
+            idx = [skeleton.joint_index(labels[k]) for k in keys]
+            out.append(float(np.linalg.norm(p[idx[1]] - p[idx[0]]) + np.linalg.norm(p[idx[2]] - p[idx[1]])))
+    return float(np.mean(out)) if out else 0.0
+
+
+def _site_role(name: str) -> str | None:
+    low = name.lower()
+    if "heel" in low:
+        return "heel"
+    if "ball" in low or ("toe" in low and "sole" in low):
+        return "ball"
+    if "toe" in low and ("tip" in low or "end" in low):
+        return "toe"
+    return None
+
+
+def is_standing(skeleton: Skeleton, labels: dict, positions: np.ndarray) -> bool:
+    """Whether joint positions ``(J, 3)`` show the figure upright on its feet (Z up): head or chest
+    above the pelvis, ankles well below the hips, and feet roughly level."""
+    if not all(k in labels for k in ("pelvis", "ankle_l", "ankle_r", "hip_l", "hip_r")):
+        return False
+    p = {k: positions[skeleton.joint_index(v)] for k, v in labels.items()}
+    leg = leg_length(skeleton, labels, positions)
+    if leg <= 0:
+        return False
+    top = next((p[k] for k in ("head", "neck", "chest") if k in p), None)
+    if top is None or top[2] - p["pelvis"][2] < 0.3 * leg:
+        return False
+    for s in "lr":
+        if p[f"hip_{s}"][2] - p[f"ankle_{s}"][2] < 0.8 * leg:
+            return False
+        if f"toe_{s}" in p:
+            d = p[f"toe_{s}"] - p[f"ankle_{s}"]
+            if abs(d[2]) > 0.9 * np.linalg.norm(d) + 1e-9:
+                return False
+    return True
+
+
+def foot_points(skeleton: Skeleton, labels: dict, sites: Sequence = (), *,
+                pose: tuple[np.ndarray, np.ndarray] | None = None, on_floor: bool | None = None,
+                drop: bool = True) -> tuple[ContactPoint, ...]:
+    """Heel, ball and toe-tip points of both feet (module docstring).
+
+    Parameters
+    ----------
+    sites : the rig's sites (those on a foot whose names say heel, ball, toe sole or toe tip are used)
+    pose : ``(positions (J, 3), rotations (J, 3, 3))`` of a standing pose (default: the rest pose)
+        in which the points are dropped onto the sole plane
+    on_floor : whether that pose stands on z = 0 (default: it is the rest pose and its lowest foot
+        joint is within 8 % of the leg length above z = 0)
+    drop : False keeps joint-derived points at the joint centres (no standing pose to find the soles
+        in); sites are used as they are
+    """
+    from retarget.rest_alignment import rest_pose
+
+    pos, rot = rest_pose(skeleton) if pose is None else pose
+    foot_joints: dict[str, set[int]] = {}
+    for s in "lr":
+        if f"ankle_{s}" in labels:
+            foot_joints[s] = set(skeleton.subtree(labels[f"ankle_{s}"]))
+    found: dict[tuple[str, str], ContactPoint] = {}
+    for site in sites:
+        role = _site_role(site.name)
+        j = skeleton.joint_index(site.joint)
+        side = next((s for s, js in foot_joints.items() if j in js), None)
+        if role is None or side is None or (side, role) in found:
+            continue
+        found[(side, role)] = ContactPoint(site.name, j, tuple(float(v) for v in site.offset), side, role)
+    if on_floor is None:
+        on_floor = pose is None
+    sole = _sole_height(skeleton, labels, pos, rot, found, foot_joints, on_floor)
+    out: list[ContactPoint] = []
+    for side, joints in foot_joints.items():
+        ankle = skeleton.joint_index(labels[f"ankle_{side}"])
+        toe = skeleton.joint_index(labels[f"toe_{side}"]) if f"toe_{side}" in labels else None
+        tip = None
+        if toe is not None:
+            leaves = [k for k in skeleton.subtree(toe) if k != toe and not skeleton.children(k)]
+            tip = max(leaves, key=lambda k: np.linalg.norm(pos[k] - pos[toe])) if leaves else None
+        derived = {"heel": (ankle, ankle), "ball": (toe, ankle), "toe": (tip, toe)}
+        for role in ROLES:
+            point = found.get((side, role))
+            if point is None:
+                at, carrier = derived[role]
+                if at is None or carrier is None:
+                    continue
+                name = f"{skeleton.joint_names[at]}_{role}"
+                point = ContactPoint(name, carrier, tuple(rot[carrier].T @ (pos[at] - pos[carrier])), side, role,
+                                     "joints")
+            if not drop:
+                out.append(ContactPoint(point.name, point.joint, point.offset, side, role, point.source,
+                                        point.source == "site"))
+                continue
+            # onto the sole plane of the standing pose
+            world = pos[point.joint] + rot[point.joint] @ np.asarray(point.offset)
+            world[2] = sole
+            offset = rot[point.joint].T @ (world - pos[point.joint])
+            out.append(ContactPoint(point.name, point.joint, tuple(float(v) for v in offset), side, role,
+                                    point.source))
+    return tuple(out)
+
+
+def _sole_height(skeleton: Skeleton, labels: dict, pos: np.ndarray, rot: np.ndarray, found: dict,
+                 foot_joints: dict, on_floor: bool) -> float:
+    heel_ball = [p for (s, r), p in found.items() if r in ("heel", "ball")]
+    if heel_ball:
+        return float(np.mean([(pos[p.joint] + rot[p.joint] @ np.asarray(p.offset))[2] for p in heel_ball]))
+    joints = sorted(set().union(*foot_joints.values())) if foot_joints else []
+    if not joints:
+        return 0.0
+    lowest = float(pos[joints, 2].min())
+    size = max(leg_length(skeleton, labels, pos), 1e-6)
+    return 0.0 if on_floor and -0.01 * size <= lowest <= 0.08 * size else lowest
+
+
+def contact_phases(mask: np.ndarray) -> list[tuple[int, int]]:
+    """``[(start, stop), …]`` of the runs of True in a ``(F,)`` mask (``stop`` exclusive)."""
+    m = np.concatenate([[False], np.asarray(mask, bool), [False]])
+    d = np.diff(m.astype(np.int8))
+    return list(zip(np.flatnonzero(d == 1).tolist(), np.flatnonzero(d == -1).tolist()))
+
+
+def point_speeds(positions: np.ndarray, rate: float) -> np.ndarray:
+    """Speeds ``(F, P)`` m/s of points ``(F, P, 3)``: at each frame the slower of the backward and forward
+    differences, so a point that lands or lifts at a frame counts as still at that frame."""
+    x = np.asarray(positions, float)
+    if x.shape[0] < 2:
+        return np.zeros(x.shape[:2])
+    step = np.linalg.norm(np.diff(x, axis=0), axis=-1) * rate  # (F-1, P)
+    return np.minimum(np.concatenate([step[:1], step]), np.concatenate([step, step[-1:]]))
+
+
+def detect_contacts(positions: np.ndarray, rate: float, *, options: ContactOptions = ContactOptions(),
+                    size: float = 1.0, floor: float | np.ndarray | None = None) -> np.ndarray:
+    """Contacts of points over time.
+
+    Parameters
+    ----------
+    positions : ndarray, shape (F, P, 3), metres, Z up
+    rate : frames per second
+    size : leg length / 0.85 m; scales the height and speed thresholds
+    floor : floor height (scalar or ``(P,)``), or None to estimate per point
+
+    Returns
+    -------
+    ndarray, shape (F, P), bool
+    """
+    x = np.asarray(positions, float)
+    if x.ndim != 3 or x.shape[-1] != 3:
+        raise ValueError(f"positions must have shape (F, P, 3), got {x.shape}")
+    F, P, _ = x.shape
+    if F == 0:
+        return np.zeros((0, P), bool)
+    if floor is None:
+        floor_p = np.nanpercentile(x[..., 2], options.floor_percentile, axis=0)
+    else:
+        floor_p = np.broadcast_to(np.asarray(floor, float), (P,))
+    h = x[..., 2] - floor_p
+    v = point_speeds(x, rate)
+    h_on, v_on = options.height * size, options.speed * size
+    h_off, v_off = h_on * options.exit_height_factor, v_on * options.exit_factor
+    drift = options.max_drift * size
+    enter = (h < h_on) & (v < v_on)
+    stay = (h < h_off) & (v < v_off)
+    out = np.zeros((F, P), bool)
+    state = enter[0].copy()
+    start = x[0, :, :2].copy()
+    out[0] = state
+    for f in range(1, F):
+        # a point that keeps creeping (a foot rolling over it) leaves contact after ``max_drift``
+        moved = np.linalg.norm(x[f, :, :2] - start, axis=1) > drift
+        new = np.where(state, stay[f] & ~moved, enter[f])
+        start = np.where((new & ~state)[:, None], x[f, :, :2], start)
+        state = new
+        out[f] = state
+    gap, dur = int(round(options.min_gap * rate)), int(round(options.min_duration * rate))
+    for p in range(P):
+        phases = contact_phases(out[:, p])
+        for (a0, b0), (a1, _) in zip(phases[:-1], phases[1:]):
+            if a1 - b0 <= gap:
+                out[b0:a1, p] = True
+        for a, b in contact_phases(out[:, p]):
+            if b - a < max(dur, 1):
+                out[a:b, p] = False
+    return out

@@ -1,0 +1,251 @@
+"""Express desired joint rotations in a joint's own degrees of freedom, within its limits.
+
+A joint turns by ``R(q) = R(a₁, q₁) · R(a₂, q₂) ⋯`` about its DOF axes in order (``docs/CONVENTIONS.md``).
+:func:`project_rotations` finds, for every frame, the ``q`` inside ``[lower, upper]`` whose rotation is
+nearest a desired ``R_des``, in the geodesic sense ``min ‖log(R(q) R_desᵀ)‖²``:
+
+* three mutually orthogonal axes: the exact Euler decomposition in the axes' own basis (both
+  branches tried, angles shifted by 2π into the limits where possible), then refined under the bounds;
+* one axis: the closed-form projection ``q* = atan2(a·v, tr M − aᵀMa)`` with ``v = vee(M − Mᵀ)``,
+  clipped to the bound nearer in angle (the objective is a sinusoid in ``q``);
+* anything else (two axes, skewed axes): the rotation vector projected on the axes, then refined.
+
+The refinement is a batched, bounded Gauss-Newton on the rotation-vector residual: the Jacobian of
+``log(R(q) R_desᵀ)`` is, to first order, the DOF axes in the parent frame ``[a₁, R₁a₂, R₁R₂a₃]``
+(the moving-axis formula of :mod:`mocap.kinematics` for orientation), and variables that hit a bound
+are held there for the rest of the step (one active-set pass).
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mocap.rotations import matrix_from_axis_angle
+
+__all__ = ["rotation_from_dofs", "project_rotations", "unwrap_within_limits"]
+
+_TWO_PI = 2.0 * np.pi
+
+
+def rotation_from_dofs(axes: np.ndarray, q: np.ndarray) -> np.ndarray:
+    """``R(a₁, q₁) R(a₂, q₂) ⋯`` for ``axes (D, 3)`` and ``q (F, D)`` radians -> ``(F, 3, 3)``."""
+    q = np.asarray(q, float)
+    R = np.broadcast_to(np.eye(3), q.shape[:1] + (3, 3)).copy()
+    for i in range(axes.shape[0]):
+        R = R @ matrix_from_axis_angle(axes[i], q[:, i])
+    return R
+
+
+def _shift_into(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Add multiples of 2π to bring angles inside their limits where that is possible."""
+    q = q.copy()
+    for k in (-1, 1, -2, 2):
+        out = (q < lower) | (q > upper)
+        cand = q + k * _TWO_PI
+        ok = out & (cand >= lower) & (cand <= upper)
+        q = np.where(ok, cand, q)
+    return q
+
+
+def _violation(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    return (np.maximum(lower - q, 0.0) + np.maximum(q - upper, 0.0)).sum(axis=-1)
+
+
+def _euler_init(axes: np.ndarray, R: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[np.ndarray] | None:
+    """Both Tait-Bryan branches (the one within or nearer the limits first), or None if not orthogonal."""
+    B = axes.T.copy()
+    if np.abs(B.T @ B - np.eye(3)).max() > 1e-6:
+        return None
+    sign = np.ones(3)
+    if np.linalg.det(B) < 0:
+        B[:, 2] *= -1.0
+        sign[2] = -1.0
+    local = np.einsum("ba,fbc,cd->fad", B, R, B)  # Bᵀ R B: the rotation in the axes' basis
+    with warnings.catch_warnings():
+        # at gimbal lock scipy warns and sets the third angle to 0; the refinement handles it
+        warnings.simplefilter("ignore", UserWarning)
+        a = Rotation.from_matrix(local).as_euler("XYZ") * sign
+    # the other branch of a Tait-Bryan decomposition: (a1 + π, π − a2, a3 + π), signs applied
+    b = np.stack([a[:, 0] + np.pi, sign[1] * (np.pi - sign[1] * a[:, 1]), a[:, 2] + sign[2] * np.pi], axis=1)
+    b = (b + np.pi) % _TWO_PI - np.pi
+    a, b = _shift_into(a, lower, upper), _shift_into(b, lower, upper)
+    va, vb = _violation(a, lower, upper), _violation(b, lower, upper)
+    use_b = vb < va - 1e-12
+    return [np.where(use_b[:, None], b, a), np.where(use_b[:, None], a, b)]
+
+
+def _single_axis(axis: np.ndarray, R: np.ndarray, lower: float, upper: float) -> np.ndarray:
+    v = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    tr = np.trace(R, axis1=1, axis2=2)
+    q = np.arctan2(v @ axis, tr - np.einsum("a,fab,b->f", axis, R, axis))
+    return _clip_angle(q, lower, upper)
+
+
+def _clip_angle(q: np.ndarray, lower: float, upper: float) -> np.ndarray:
+    """Clip an angle whose objective is periodic to the nearer bound (in angular distance)."""
+    q = _shift_into(q[:, None], np.array([lower]), np.array([upper]))[:, 0]
+    inside = (q >= lower) & (q <= upper)
+    if np.all(inside):
+        return q
+
+    def ang(x: np.ndarray) -> np.ndarray:
+        return np.abs((x + np.pi) % _TWO_PI - np.pi)
+
+    to_lo, to_hi = ang(q - lower), ang(q - upper)
+    return np.where(inside, q, np.where(to_lo <= to_hi, lower, upper))
+
+
+def project_rotations(axes: np.ndarray, R_des: np.ndarray, lower: np.ndarray, upper: np.ndarray, *,
+                      iterations: int = 12, q_init: np.ndarray | None = None,
+                      hint: np.ndarray | None = None) -> np.ndarray:
+    """The DOF values ``q (F, D)`` nearest ``R_des (F, 3, 3)`` (module docstring).
+
+    Parameters
+    ----------
+    axes : (D, 3) unit rotation axes, in application order
+    R_des : (F, 3, 3) desired rotation of the joint frame relative to its rest orientation
+    lower, upper : (D,) radians; hard bounds (±inf allowed)
+    q_init : (F, D), optional start instead of the analytic one
+    hint : (F, D), optional; preferred wherever it is as good as the best (e.g. the source joint's own
+        angles when both joints have the same DOFs, so that a motion retargeted to its own skeleton
+        keeps its Euler branch)
+    """
+    axes = np.asarray(axes, float).reshape(-1, 3)
+    R_des = np.asarray(R_des, float)
+    F, D = R_des.shape[0], axes.shape[0]
+    lower = np.asarray(lower, float).reshape(D)
+    upper = np.asarray(upper, float).reshape(D)
+    if D == 0:
+        return np.zeros((F, 0))
+    if D == 1 and q_init is None and hint is None:
+        return _single_axis(axes[0], R_des, float(lower[0]), float(upper[0]))[:, None]
+    starts = [] if q_init is None else [np.array(q_init, float)]
+    if hint is not None:
+        starts.insert(0, np.array(hint, float))
+    if q_init is None and D == 3:
+        starts.extend(_euler_init(axes, R_des, lower, upper) or [])
+    cands: list[np.ndarray] = []
+    costs: list[np.ndarray] = []
+    for q0 in starts:
+        cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
+        costs.append(_cost(axes, cands[-1], R_des))
+    if q_init is None and (not costs or np.min(costs, axis=0).max() > 1e-12):
+        rv = Rotation.from_matrix(R_des).as_rotvec()
+        for q0 in (np.linalg.lstsq(axes.T, rv.T, rcond=None)[0].T, np.zeros((F, D))):
+            cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
+            costs.append(_cost(axes, cands[-1], R_des))
+    C, K = np.stack(cands), np.stack(costs)  # (S, F, D), (S, F)
+    best_cost = K.min(axis=0)
+    choice = _continuous_choice(C, K <= best_cost + 1e-9, preferred=0 if hint is not None else None)
+    best_q = C[choice, np.arange(F)]
+    # frames a limit keeps from the exact rotation: the bounded problem has local minima, so also
+    # start from the corners of the inner half of the box and keep the best
+    hard = np.flatnonzero(best_cost > 1e-6)
+    if hard.size and q_init is None:
+        lo_f = np.where(np.isfinite(lower), lower, -np.pi)
+        hi_f = np.where(np.isfinite(upper), upper, np.pi)
+        corners = np.array(np.meshgrid(*[[0.25, 0.75]] * D, indexing="ij")).reshape(D, -1).T
+        for c in corners:
+            q0 = np.broadcast_to(lo_f + c * (hi_f - lo_f), (hard.size, D)).copy()
+            q = _refine(axes, R_des[hard], q0, lower, upper, iterations)
+            cost = _cost(axes, q, R_des[hard])
+            better = cost < best_cost[hard] - 1e-12
+            best_q[hard] = np.where(better[:, None], q, best_q[hard])
+            best_cost[hard] = np.minimum(cost, best_cost[hard])
+    return best_q
+
+
+def _wrapped(d: np.ndarray) -> np.ndarray:
+    return (d + np.pi) % _TWO_PI - np.pi
+
+
+def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = None) -> np.ndarray:
+    """Index ``(F,)`` of the candidate per frame: among the equally good ones (``ok (S, F)``) the
+    smallest rotation at the first frame, then the one nearest the previous frame's choice (two
+    Euler branches give the same rotation; switching between them would flip angles by π)."""
+    S, F, _ = C.shape
+    choice = np.argmax(ok, axis=0)
+    ties = ok.sum(axis=0) > 1
+    if preferred is not None:
+        ties &= ~ok[preferred]
+        choice = np.where(ok[preferred], preferred, choice)
+    if not ties.any():
+        return choice
+    prev = None
+    for f in range(F):
+        if ties[f]:
+            idx = np.flatnonzero(ok[:, f])
+            if prev is None:
+                score = np.abs(_wrapped(C[idx, f])).sum(axis=1)
+            else:
+                score = np.abs(_wrapped(C[idx, f] - prev)).sum(axis=1)
+            choice[f] = idx[int(np.argmin(score))]
+        prev = C[choice[f], f]
+    return choice
+
+
+def _cost(axes: np.ndarray, q: np.ndarray, R_des: np.ndarray) -> np.ndarray:
+    R = rotation_from_dofs(axes, q)
+    return np.linalg.norm(Rotation.from_matrix(np.einsum("fab,fcb->fac", R, R_des)).as_rotvec(), axis=1)
+
+
+def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
+            iterations: int) -> np.ndarray:
+    for _ in range(iterations):
+        R_cur, J = _with_jacobian(axes, q)
+        err = Rotation.from_matrix(np.einsum("fab,fcb->fac", R_cur, R_des)).as_rotvec()  # log(R Rdᵀ)
+        if np.abs(err).max() < 1e-13:
+            break
+        q = _bounded_step(q, J, err, lower, upper)
+    return q
+
+
+def _with_jacobian(axes: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    F, D = q.shape
+    R = np.broadcast_to(np.eye(3), (F, 3, 3)).copy()
+    J = np.empty((F, 3, D))
+    for i in range(D):
+        J[:, :, i] = R @ axes[i]
+        R = R @ matrix_from_axis_angle(axes[i], q[:, i])
+    return R, J
+
+
+def _bounded_step(q: np.ndarray, J: np.ndarray, err: np.ndarray, lower: np.ndarray,
+                  upper: np.ndarray) -> np.ndarray:
+    """One Gauss-Newton step ``min ‖J δ + err‖²`` with the bounds as an active set (one pass)."""
+    F, _, D = J.shape
+    H = np.einsum("fai,faj->fij", J, J) + 1e-9 * np.eye(D)
+    g = -np.einsum("fai,fa->fi", J, err)
+    delta = np.linalg.solve(H, g[..., None])[..., 0]
+    step = np.abs(delta).max(axis=1, keepdims=True)
+    delta = delta * np.minimum(1.0, 0.7 / np.maximum(step, 1e-12))
+    trial = q + delta
+    active = (trial < lower) | (trial > upper) | ((q <= lower) & (g < 0)) | ((q >= upper) & (g > 0))
+    if active.any():
+        fixed = np.clip(trial, lower, upper)
+        free = ~active
+        Hf = np.where(free[:, :, None] & free[:, None, :], H, 0.0) + np.where(active, 1.0, 0.0)[:, :, None] * np.eye(D)
+        # the held variables move to their bound; the others solve the reduced system
+        d_fixed = np.where(active, fixed - q, 0.0)
+        rhs = np.where(free, g - np.einsum("fij,fj->fi", H, d_fixed), d_fixed)
+        delta = np.linalg.solve(Hf, rhs[..., None])[..., 0]
+        trial = np.clip(q + delta, lower, upper)
+    return trial
+
+
+def unwrap_within_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
+    """Remove 2π jumps between consecutive frames where the shifted value stays inside the limits.
+
+    q : (F, D) radians; returns a copy.
+    """
+    q = np.array(q, float)
+    for f in range(1, q.shape[0]):
+        d = q[f] - q[f - 1]
+        k = np.round(d / _TWO_PI)
+        cand = q[f] - k * _TWO_PI
+        ok = (k != 0) & (cand >= lower) & (cand <= upper)
+        q[f] = np.where(ok, cand, q[f])
+    return q

@@ -1,0 +1,149 @@
+"""Accuracy and quality measures of fitted motion: pure functions on arrays, no I/O.
+
+Conventions: batch axes first (``F`` frames, ``M`` markers, ``J`` joints, ``D`` DOFs), metres and
+radians, NaN where a sample is missing. Means and maxima ignore NaN; a statistic over nothing is NaN.
+"""
+
+from __future__ import annotations
+
+import warnings
+
+import numpy as np
+
+__all__ = [
+    "marker_errors",
+    "marker_rms",
+    "marker_max",
+    "per_marker_rms",
+    "per_marker_max",
+    "wrap_angle",
+    "joint_angle_error",
+    "joint_position_error",
+    "limit_violation_mask",
+    "limit_violations",
+    "jitter",
+    "frames_over",
+]
+
+
+def _quiet_nan(func, *args, **kwargs):
+    """Call a nan-aware numpy reduction without the 'empty slice' RuntimeWarning (the answer is NaN)."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return func(*args, **kwargs)
+
+
+def marker_errors(model: np.ndarray, measured: np.ndarray) -> np.ndarray:
+    """Distance of each model marker from its measured position.
+
+    Parameters
+    ----------
+    model : ndarray (F, M, 3), metres
+    measured : ndarray (F, M, 3), metres, NaN where missing
+
+    Returns
+    -------
+    ndarray (F, M), metres; NaN where the measurement is missing
+    """
+    model = np.asarray(model, dtype=float)
+    measured = np.asarray(measured, dtype=float)
+    if model.shape != measured.shape or model.shape[-1:] != (3,):
+        raise ValueError(f"model and measured must have the same shape (F, M, 3), got {model.shape} "
+                         f"and {measured.shape}")
+    return np.linalg.norm(model - measured, axis=-1)
+
+
+def marker_rms(errors: np.ndarray) -> np.ndarray:
+    """Root-mean-square over the markers present in each frame: ``errors (F, M) -> (F,)`` metres."""
+    e = np.asarray(errors, dtype=float)
+    return np.sqrt(_quiet_nan(np.nanmean, e**2, axis=-1))
+
+
+def marker_max(errors: np.ndarray) -> np.ndarray:
+    """Largest marker error of each frame: ``errors (F, M) -> (F,)`` metres."""
+    return _quiet_nan(np.nanmax, np.asarray(errors, dtype=float), axis=-1)
+
+
+def per_marker_rms(errors: np.ndarray) -> np.ndarray:
+    """RMS over the frames where each marker is present: ``errors (F, M) -> (M,)`` metres."""
+    e = np.asarray(errors, dtype=float)
+    return np.sqrt(_quiet_nan(np.nanmean, e**2, axis=0))
+
+
+def per_marker_max(errors: np.ndarray) -> np.ndarray:
+    """Largest error of each marker over the frames: ``errors (F, M) -> (M,)`` metres."""
+    return _quiet_nan(np.nanmax, np.asarray(errors, dtype=float), axis=0)
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped into ``[−π, π)`` radians."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2 * np.pi) - np.pi
+
+
+def joint_angle_error(q: np.ndarray, q_true: np.ndarray, is_rotation: np.ndarray) -> np.ndarray:
+    """Absolute error of each rotation DOF, wrapped (359° vs 1° is 2°).
+
+    Parameters
+    ----------
+    q, q_true : ndarray (F, D), radians for rotation DOFs
+    is_rotation : ndarray (D,) bool (``Skeleton.dof_is_rotation``); translation DOFs are dropped
+
+    Returns
+    -------
+    ndarray (F, R) radians, R = number of rotation DOFs
+    """
+    q = np.asarray(q, dtype=float)
+    q_true = np.asarray(q_true, dtype=float)
+    rot = np.asarray(is_rotation, dtype=bool)
+    if q.shape != q_true.shape or q.shape[-1] != rot.shape[0]:
+        raise ValueError(f"q {q.shape}, q_true {q_true.shape} and is_rotation {rot.shape} do not match")
+    return np.abs(wrap_angle(q[..., rot] - q_true[..., rot]))
+
+
+def joint_position_error(positions: np.ndarray, positions_true: np.ndarray) -> np.ndarray:
+    """Distance between joint centres: ``(F, J, 3), (F, J, 3) -> (F, J)`` metres."""
+    p = np.asarray(positions, dtype=float)
+    pt = np.asarray(positions_true, dtype=float)
+    if p.shape != pt.shape or p.shape[-1:] != (3,):
+        raise ValueError(f"positions must both have shape (F, J, 3), got {p.shape} and {pt.shape}")
+    return np.linalg.norm(p - pt, axis=-1)
+
+
+def limit_violation_mask(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, tol: float = 1e-9
+                         ) -> np.ndarray:
+    """``(F, D)`` bool, True where ``q`` lies outside ``[lower − tol, upper + tol]``."""
+    q = np.asarray(q, dtype=float)
+    return (q < np.asarray(lower) - tol) | (q > np.asarray(upper) + tol)
+
+
+def limit_violations(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, tol: float = 1e-9) -> int:
+    """Number of ``q (F, D)`` entries outside the limits (see :func:`limit_violation_mask`)."""
+    return int(np.count_nonzero(limit_violation_mask(q, lower, upper, tol=tol)))
+
+
+def jitter(x: np.ndarray, rate: float) -> np.ndarray:
+    """RMS jerk (third time derivative by finite differences) of each channel.
+
+    Parameters
+    ----------
+    x : ndarray (F, ...), e.g. ``q (F, D)`` or joint positions ``(F, J, 3)``; NaN allowed
+    rate : float, frames per second
+
+    Returns
+    -------
+    ndarray (...), units of ``x`` per s³; NaN for channels with fewer than 4 consecutive samples
+    """
+    x = np.asarray(x, dtype=float)
+    if not rate > 0:
+        raise ValueError(f"rate must be positive, got {rate}")
+    if x.shape[0] < 4:
+        return np.full(x.shape[1:], np.nan)
+    d3 = np.diff(x, n=3, axis=0) * rate**3
+    return np.sqrt(_quiet_nan(np.nanmean, d3**2, axis=0))
+
+
+def frames_over(values: np.ndarray, threshold: float) -> np.ndarray:
+    """Indices of the frames whose value exceeds ``threshold`` (NaN never does): ``(F,) -> (K,)`` int."""
+    v = np.asarray(values, dtype=float)
+    with np.errstate(invalid="ignore"):
+        return np.flatnonzero(v > threshold)

@@ -1,0 +1,87 @@
+"""retarget.metrics: pure functions on arrays (NaN-aware), and the package's public names."""
+
+import importlib
+
+import numpy as np
+import pytest
+
+from retarget import metrics
+
+
+def test_marker_errors_rms_max_with_gaps():
+    model = np.zeros((2, 3, 3))
+    measured = np.array([[[3, 4, 0], [0, 0, 0], [np.nan] * 3],
+                         [[np.nan] * 3, [np.nan] * 3, [np.nan] * 3]], dtype=float)
+    e = metrics.marker_errors(model, measured)
+    np.testing.assert_array_equal(e[0, :2], [5.0, 0.0])
+    assert np.isnan(e[0, 2]) and np.isnan(e[1]).all()
+    np.testing.assert_allclose(metrics.marker_rms(e), [np.sqrt(12.5), np.nan])
+    np.testing.assert_allclose(metrics.marker_max(e), [5.0, np.nan])
+    np.testing.assert_allclose(metrics.per_marker_rms(e), [5.0, 0.0, np.nan])
+    np.testing.assert_allclose(metrics.per_marker_max(e), [5.0, 0.0, np.nan])
+    with pytest.raises(ValueError, match="same shape"):
+        metrics.marker_errors(model, measured[:, :2])
+
+
+def test_joint_angle_error_wraps_and_skips_translations():
+    q = np.array([[0.5, np.radians(359.0), 1.0]])
+    qt = np.array([[0.0, np.radians(1.0), 0.0]])
+    rot = np.array([False, True, True])
+    e = metrics.joint_angle_error(q, qt, rot)
+    np.testing.assert_allclose(np.degrees(e), [[2.0, np.degrees(1.0)]])
+    assert metrics.wrap_angle(np.pi) == pytest.approx(-np.pi)
+
+
+def test_joint_position_error_and_limit_violations():
+    p = np.zeros((1, 2, 3))
+    pt = np.array([[[0, 0, 1.0], [0, 0, 0]]])
+    np.testing.assert_array_equal(metrics.joint_position_error(p, pt), [[1.0, 0.0]])
+    q = np.array([[0.0, 2.0], [-1.0 - 1e-12, 0.5]])
+    lo, hi = np.array([-1.0, 0.0]), np.array([1.0, 1.0])
+    assert metrics.limit_violations(q, lo, hi) == 1  # 2.0 > 1; −1 − 1e-12 is within the 1e-9 tolerance
+    assert metrics.limit_violations(q, lo, hi, tol=0.0) == 2
+    np.testing.assert_array_equal(metrics.limit_violation_mask(q, lo, hi), [[False, True], [False, False]])
+
+
+def test_jitter_is_the_rms_jerk():
+    rate = 100.0
+    t = np.arange(50) / rate
+    cubic = np.stack([t**3, 2 * t], axis=1)  # jerk 6 and 0
+    np.testing.assert_allclose(metrics.jitter(cubic, rate), [6.0, 0.0], atol=1e-6)
+    assert np.isnan(metrics.jitter(cubic[:3], rate)).all()
+    with pytest.raises(ValueError):
+        metrics.jitter(cubic, 0.0)
+
+
+def test_frames_over_ignores_nan():
+    np.testing.assert_array_equal(metrics.frames_over(np.array([0.1, np.nan, 0.5, 0.3]), 0.2), [2, 3])
+
+
+def test_retarget_exports_resolve_lazily():
+    mod = importlib.import_module("retarget")
+    assert mod.__all__ == sorted(mod.__all__)
+    for name in mod.__all__:
+        assert getattr(mod, name) is not None, name
+    with pytest.raises(AttributeError):
+        mod.no_such_name  # noqa: B018
+
+
+def test_report_plots_are_written(tmp_path):
+    from test_ik_synthetic import capture, gait_q, human
+
+    from retarget.ik import MarkerIK
+    from retarget.ik_report import PLOT_NAMES, plot_report, write_report
+
+    sk, ms = human()
+    rng = np.random.default_rng(0)
+    x = capture(ms, gait_q(sk, 40, 120.0, rng=rng), 120.0, noise=0.001, rng=rng).positions.copy()
+    x[10:14] = np.nan  # unsolved frames are shaded
+    from mocap.markers import Trajectories
+
+    r = MarkerIK(ms).solve(Trajectories(ms.names, x, 120.0))
+    paths = plot_report(r, tmp_path / "plots")
+    assert [p.name for p in paths] == list(PLOT_NAMES)
+    assert all(p.stat().st_size > 10_000 for p in paths)
+    write_report(r.report(), tmp_path / "r.json")
+    text = (tmp_path / "r.json").read_text()
+    assert "NaN" not in text and '"marker_rms_mm"' in text
