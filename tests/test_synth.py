@@ -6,7 +6,7 @@ import time
 import numpy as np
 import pytest
 
-import mocap.synth as synth
+from mocap import synth
 from mocap.errors import FormatError, SpecificationError
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.rigs import load_rig, rig_from_dict
@@ -189,8 +189,7 @@ def test_speed_changes_the_pace_and_duration_the_length():
     sub = synth.subject_from_rig(load_rig("human"))
     slow = generate_motion(sub, "walk", seconds=3.0, rate=60.0, speed=0.8, rng=np.random.default_rng(1))
     fast = generate_motion(sub, "walk", seconds=3.0, rate=60.0, speed=1.3, rng=np.random.default_rng(1))
-    tx = sk_index = sub.skeleton.dof_index("pelvis_tx")
-    del sk_index
+    tx = sub.skeleton.dof_index("pelvis_tx")
     assert np.ptp(fast.q[:, tx]) > 1.4 * np.ptp(slow.q[:, tx])
     assert slow.q.shape[0] == 181
 

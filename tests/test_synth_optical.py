@@ -82,7 +82,7 @@ def test_the_body_hides_markers_from_some_cameras():
 
 
 def test_optical_mode_takes_the_other_artifacts_too():
-    traj, truth = synthesize(CaptureSpec(MotionSpec("squat", 2.0, 30.0),
+    _, truth = synthesize(CaptureSpec(MotionSpec("squat", 2.0, 30.0),
                                          artifacts=ArtifactSpec(gap_fraction=0.02, spikes=3),
                                          optical=OpticalSpec(cameras=8)), rng=3)
     assert truth.spike_mask.sum() == 3

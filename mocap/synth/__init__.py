@@ -8,26 +8,38 @@ full virtual studio with cameras, occlusion and triangulation — and tells exac
 """
 
 from mocap.synth.capture import draw_subject_rig, make_motion, make_subject, synthesize
-from mocap.synth.motions import DEFAULT_SECONDS, MOTION_HELP, default_seconds, generate_motion
+from mocap.synth.motions import (
+    DEFAULT_SECONDS,
+    MOTION_HELP,
+    default_seconds,
+    generate_motion,
+)
 from mocap.synth.plan import CONTACT_SITES, GeneratedMotion
-from mocap.synth.spec import MOTION_NAMES, ArtifactSpec, CaptureSpec, MotionSpec, OpticalSpec, SubjectSpec
+from mocap.synth.spec import (
+    MOTION_NAMES,
+    ArtifactSpec,
+    CaptureSpec,
+    MotionSpec,
+    OpticalSpec,
+    SubjectSpec,
+)
 from mocap.synth.subject import Subject, draw_subject, subject_from_rig
 from mocap.synth.truth import TRUTH_KEYS, TRUTH_VERSION, Truth
 
 __all__ = [
-    "ArtifactSpec",
     "CONTACT_SITES",
-    "CaptureSpec",
     "DEFAULT_SECONDS",
-    "GeneratedMotion",
     "MOTION_HELP",
     "MOTION_NAMES",
+    "TRUTH_KEYS",
+    "TRUTH_VERSION",
+    "ArtifactSpec",
+    "CaptureSpec",
+    "GeneratedMotion",
     "MotionSpec",
     "OpticalSpec",
     "Subject",
     "SubjectSpec",
-    "TRUTH_KEYS",
-    "TRUTH_VERSION",
     "Truth",
     "default_seconds",
     "draw_subject",

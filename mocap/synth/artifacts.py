@@ -10,7 +10,7 @@ import re
 
 import numpy as np
 
-__all__ = ["gaussian_noise", "draw_gaps", "draw_swaps", "apply_swaps", "draw_spikes", "occlusion_weights"]
+__all__ = ["apply_swaps", "draw_gaps", "draw_spikes", "draw_swaps", "gaussian_noise", "occlusion_weights"]
 
 #: Markers a studio loses more often (hands, wrists, the pelvis front and back, the feet) weigh
 #: more when gaps are drawn; the head markers, seen by every camera, weigh less.

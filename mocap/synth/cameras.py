@@ -15,7 +15,7 @@ import numpy as np
 from mocap.errors import SpecificationError
 from mocap.synth.spec import OpticalSpec
 
-__all__ = ["Camera", "ring_of_cameras", "UNDISTORT_CRITERIA"]
+__all__ = ["UNDISTORT_CRITERIA", "Camera", "ring_of_cameras"]
 
 #: ``cv2.undistortPoints`` runs only 5 iterations by default (µm errors at 5 m); iterate to convergence.
 UNDISTORT_CRITERIA = (3, 50, 1e-12)  # cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS

@@ -25,7 +25,14 @@ from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.markers import Trajectories
 from mocap.motion import Motion
 from mocap.rigs import Rig
-from mocap.synth.artifacts import apply_swaps, draw_gaps, draw_spikes, draw_swaps, gaussian_noise, occlusion_weights
+from mocap.synth.artifacts import (
+    apply_swaps,
+    draw_gaps,
+    draw_spikes,
+    draw_swaps,
+    gaussian_noise,
+    occlusion_weights,
+)
 from mocap.synth.cameras import ring_of_cameras
 from mocap.synth.motions import default_seconds, generate_motion
 from mocap.synth.occlusion import body_capsules, effective_radii
@@ -36,7 +43,7 @@ from mocap.synth.spec import CaptureSpec, MotionSpec, SubjectSpec
 from mocap.synth.subject import Subject, draw_subject, subject_from_rig
 from mocap.synth.truth import TRUTH_VERSION, Truth
 
-__all__ = ["synthesize", "make_subject", "make_motion", "draw_subject_rig"]
+__all__ = ["draw_subject_rig", "make_motion", "make_subject", "synthesize"]
 
 _STREAMS = ("subject", "motion", "soft_tissue", "noise", "cameras", "optical", "gaps", "swaps", "spikes")
 

@@ -10,7 +10,7 @@ from collections.abc import Callable, Sequence
 
 import numpy as np
 
-__all__ = ["smoothstep", "minimum_jerk", "hermite", "keyframes", "wander", "periodic"]
+__all__ = ["hermite", "keyframes", "minimum_jerk", "periodic", "smoothstep", "wander"]
 
 
 def smoothstep(u: np.ndarray) -> np.ndarray:

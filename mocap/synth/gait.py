@@ -30,7 +30,7 @@ from mocap.synth.leg_ik import FootTarget
 from mocap.synth.plan import GeneratedMotion, PlanFrames, Poser, realize
 from mocap.synth.subject import Subject
 
-__all__ = ["GaitParams", "gait_params", "gait"]
+__all__ = ["GaitParams", "gait", "gait_params"]
 
 _DEG = np.pi / 180.0
 
@@ -117,7 +117,7 @@ def gait_params(running: bool, *, speed: float = 1.0, leg_scale: float = 1.0,
                     push_pitch=min(52 * _DEG + 10 * _DEG * (speed - 1.0), 56 * _DEG))
     if rng is None:
         return p
-    jit = lambda v, rel: v * (1.0 + rng.uniform(-rel, rel))  # noqa: E731
+    jit = lambda v, rel: v * (1.0 + rng.uniform(-rel, rel))
     return replace(p, period=jit(p.period, 0.03), step_width=jit(p.step_width, 0.15),
                    toe_out=p.toe_out + rng.uniform(-2, 2) * _DEG, arm_swing=jit(p.arm_swing, 0.15),
                    strike_pitch=jit(p.strike_pitch, 0.1), push_pitch=jit(p.push_pitch, 0.08),

@@ -15,10 +15,18 @@ import numpy as np
 from mocap.synth.curves import hermite, minimum_jerk
 from mocap.synth.keytrack import KeyTrack
 from mocap.synth.plan import GeneratedMotion, realize
-from mocap.synth.standing import ARMS_DOWN, _frames, _sway, crouch, footprints, sided, standing_plan
+from mocap.synth.standing import (
+    ARMS_DOWN,
+    _frames,
+    _sway,
+    crouch,
+    footprints,
+    sided,
+    standing_plan,
+)
 from mocap.synth.subject import Subject
 
-__all__ = ["jump", "GRAVITY"]
+__all__ = ["GRAVITY", "jump"]
 
 GRAVITY = 9.81
 _D = np.pi / 180.0

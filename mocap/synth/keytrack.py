@@ -22,7 +22,7 @@ class KeyTrack:
         self.neutral = dict(neutral or {})
         self.end = 0.0
 
-    def key(self, t: float, **values: float) -> "KeyTrack":
+    def key(self, t: float, **values: float) -> KeyTrack:
         """Key the given DOFs at time ``t``; ``{}`` in a name is not allowed here (use :meth:`both`)."""
         for name, v in values.items():
             keys = self._keys.setdefault(name, [(0.0, self.neutral.get(name, 0.0))])
@@ -32,11 +32,11 @@ class KeyTrack:
         self.end = max(self.end, float(t))
         return self
 
-    def both(self, t: float, **values: float) -> "KeyTrack":
+    def both(self, t: float, **values: float) -> KeyTrack:
         """Key ``name`` containing ``{}`` on both sides (``hip_{}_flex=0.3``)."""
         return self.key(t, **{k.format(s): v for k, v in values.items() for s in ("l", "r")})
 
-    def hold(self, t: float, *names: str) -> "KeyTrack":
+    def hold(self, t: float, *names: str) -> KeyTrack:
         """Key the listed DOFs at ``t`` at their current (last keyed) values: a pause."""
         return self.key(t, **{n: self._keys.get(n, [(0.0, self.neutral.get(n, 0.0))])[-1][1] for n in names})
 

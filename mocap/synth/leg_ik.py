@@ -26,11 +26,11 @@ from mocap.synth.foot import Foot
 __all__ = [
     "REACH_FRACTION",
     "FootTarget",
-    "solve_feet",
+    "ankle_transforms",
+    "hips_parent_transform",
     "pelvis_height_limit",
     "smooth_below",
-    "hips_parent_transform",
-    "ankle_transforms",
+    "solve_feet",
 ]
 
 #: By default a planted leg is stretched to at most this fraction of thigh + shank.

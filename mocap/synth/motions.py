@@ -20,7 +20,7 @@ from mocap.synth.plan import GeneratedMotion
 from mocap.synth.spec import MOTION_NAMES
 from mocap.synth.subject import Subject
 
-__all__ = ["MOTION_NAMES", "DEFAULT_SECONDS", "MOTION_HELP", "generate_motion", "default_seconds"]
+__all__ = ["DEFAULT_SECONDS", "MOTION_HELP", "MOTION_NAMES", "default_seconds", "generate_motion"]
 
 #: Length of each motion when no duration is given (``rom``: its whole sequence at speed 1).
 DEFAULT_SECONDS = {"walk": 6.0, "run": 5.0, "jump": 4.0, "squat": 8.0, "reach": 8.0, "tpose": 3.0, "apose": 3.0,

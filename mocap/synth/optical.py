@@ -16,9 +16,9 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.synth.cameras import Camera
-from mocap.synth.occlusion import Capsules, hidden_from
+from mocap.synth.occlusion import hidden_from
 
-__all__ = ["OpticalResult", "triangulate", "optical_capture"]
+__all__ = ["OpticalResult", "optical_capture", "triangulate"]
 
 
 class OpticalResult(NamedTuple):

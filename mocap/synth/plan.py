@@ -1,9 +1,13 @@
 """From a motion plan to joint angles: pose curves by DOF name, foot targets, pelvis height, leg IK.
 
-A procedural motion writes the curves it animates directly (pelvis orientation, spine, arms, toes)
-into a :class:`Poser`, says where each foot must be (a :class:`~mocap.synth.leg_ik.FootTarget`) and
-how high it would like the pelvis to be; :func:`realize` lowers the pelvis where a leg could not
-reach, solves the legs, and returns the :class:`GeneratedMotion`.
+A procedural motion is a :data:`Plan`: a closed-form function of time that writes the curves it
+animates directly (pelvis, spine, arms, toes) into a :class:`Poser`, says where each planted foot
+must be (a :class:`~mocap.synth.leg_ik.FootTarget`), which stretches a leg is free (a swing, a flight)
+and how high it would like the pelvis to be. :func:`realize` lowers the pelvis where a leg could not
+reach, solves the planted legs by IK, finds the exact instants where each free stretch begins and
+ends (the plan can be asked about any time, not just the frames), bridges the free legs in joint
+space C¹ between the solved poses there, lifts them off the floor where needed, and returns the
+:class:`GeneratedMotion`.
 """
 
 from __future__ import annotations
@@ -28,8 +32,19 @@ from mocap.synth.leg_ik import (
 )
 from mocap.synth.subject import Subject
 
-__all__ = ["CONTACT_SITES", "GeneratedMotion", "Plan", "PlanFrames", "Poser", "BridgeEnd", "bridge", "realize",
-           "keyed_hermite", "peak_shape", "stretch_shape"]
+__all__ = [
+    "CONTACT_SITES",
+    "BridgeEnd",
+    "GeneratedMotion",
+    "Plan",
+    "PlanFrames",
+    "Poser",
+    "bridge",
+    "keyed_hermite",
+    "peak_shape",
+    "realize",
+    "stretch_shape",
+]
 
 #: Sites whose contacts :attr:`GeneratedMotion.site_contacts` reports, in its column order.
 CONTACT_SITES = ("heel_sole_l", "ball_sole_l", "toe_tip_l", "heel_sole_r", "ball_sole_r", "toe_tip_r")

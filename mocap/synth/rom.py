@@ -17,10 +17,17 @@ import numpy as np
 
 from mocap.synth.keytrack import KeyTrack
 from mocap.synth.plan import GeneratedMotion, realize
-from mocap.synth.standing import ARMS_DOWN, _frames, _sway, footprints, sided, standing_plan
+from mocap.synth.standing import (
+    ARMS_DOWN,
+    _frames,
+    _sway,
+    footprints,
+    sided,
+    standing_plan,
+)
 from mocap.synth.subject import Subject
 
-__all__ = ["rom", "NATURAL_SECONDS"]
+__all__ = ["NATURAL_SECONDS", "rom"]
 
 _D = np.pi / 180.0
 
@@ -51,8 +58,8 @@ _LEG_STRETCH = 10.0  # seconds from lift-off to touch-down at speed 1
 def _upper_body(track: KeyTrack, s: float) -> float:
     """Key the neck, arms and trunk segments (times × ``s``); returns the time the trunk is done."""
     d = _D
-    k = lambda t, **v: track.key(t * s, **v)  # noqa: E731
-    b = lambda t, **v: track.both(t * s, **v)  # noqa: E731
+    k = lambda t, **v: track.key(t * s, **v)
+    b = lambda t, **v: track.both(t * s, **v)
     # neck and head
     k(1.0, neck_flex=0, head_flex=0)
     k(2.0, neck_flex=40 * d, head_flex=25 * d)

@@ -16,11 +16,11 @@ from mocap.rigs import Rig
 
 __all__ = [
     "MOTION_NAMES",
-    "MotionSpec",
-    "SubjectSpec",
     "ArtifactSpec",
-    "OpticalSpec",
     "CaptureSpec",
+    "MotionSpec",
+    "OpticalSpec",
+    "SubjectSpec",
 ]
 
 #: The procedural motions, in the order the CLI lists them.
@@ -142,7 +142,7 @@ class ArtifactSpec:
         object.__setattr__(self, "swap_frames", (int(a), int(b)))
 
     @classmethod
-    def realistic(cls, **overrides: Any) -> "ArtifactSpec":
+    def realistic(cls, **overrides: Any) -> ArtifactSpec:
         """A plausible studio mix: 0.7 mm noise, 2 % gaps, 2 swaps, 4 spikes, 3 mm soft tissue."""
         base = dict(noise_mm=0.7, gap_fraction=0.02, swaps=2, spikes=4, soft_tissue_mm=3.0)
         base.update(overrides)
@@ -221,7 +221,7 @@ class CaptureSpec:
         if not isinstance(self.subject, (SubjectSpec, Rig)):
             raise SpecificationError(f"CaptureSpec: subject must be a SubjectSpec or a Rig, got {type(self.subject).__name__}")
 
-    def replace(self, **changes: Any) -> "CaptureSpec":
+    def replace(self, **changes: Any) -> CaptureSpec:
         return replace(self, **changes)
 
     def to_dict(self) -> dict:

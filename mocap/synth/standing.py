@@ -21,7 +21,7 @@ from mocap.synth.leg_ik import FootTarget
 from mocap.synth.plan import GeneratedMotion, PlanFrames, Poser, realize
 from mocap.synth.subject import Subject
 
-__all__ = ["ARMS_DOWN", "Footprint", "crouch", "footprints", "standing_plan", "tpose", "apose", "squat", "reach"]
+__all__ = ["ARMS_DOWN", "Footprint", "apose", "crouch", "footprints", "reach", "squat", "standing_plan", "tpose"]
 
 _D = np.pi / 180.0
 
@@ -240,7 +240,7 @@ def squat(subject: Subject, feet, *, seconds: float, rate: float, speed: float =
 
 
 #: Reaches: (name, arm pose, trunk and pelvis pose) — the reaching arm's DOFs with ``{}`` for its side,
-#: ``{o}`` for the other side, and the spine bending or twisting toward the target.
+#: and the spine bending or twisting toward the target (mirrored for the right arm).
 _REACHES = (
     ("forward", {"shoulder_{}_abd": -80 * _D, "shoulder_{}_flex": 88 * _D, "elbow_{}_flex": 5 * _D},
      {"spine_mid_flex": 10 * _D, "pelvis_x": 0.04, "spine_upper_twist": -12 * _D}),
@@ -266,25 +266,25 @@ def reach(subject: Subject, feet, *, seconds: float, rate: float, speed: float =
     t, k = 0.6, 0
     body_keys = sorted({n for _, _, body in _REACHES for n in body})
     while t + period <= seconds + 1e-9:
-        name, arm, body = _REACHES[(k // 2) % len(_REACHES)]
-        side, other = ("l", "r") if k % 2 == 0 else ("r", "l")
+        _, arm, body = _REACHES[(k // 2) % len(_REACHES)]
+        side = "l" if k % 2 == 0 else "r"
         sgn = 1.0 if side == "l" else -1.0  # mirror lateral bends, shifts and twists for the right arm
         amount = rng.uniform(0.85, 1.0)
         out, hold, back = t + 0.4 * period, t + 0.55 * period, t + period
-        arm_names = [n.format(side) for n in arm]
         neutral_arm = {n.format(side): ARMS_DOWN.get(n, 0.0) for n in arm}
         track.key(t, **neutral_arm)
         track.key(t, **{n: neutral.get(n, 0.0) for n in body_keys})
         pose = {n.format(side): neutral_arm[n.format(side)] + amount * (v - neutral_arm[n.format(side)])
                 for n, v in arm.items()}
         lateral = ("bend", "twist", "yaw", "pelvis_y")
-        bpose = {n: neutral.get(n, 0.0) + amount * (v * (sgn if any(s in n for s in lateral) else 1.0) - 0.0)
+        # body values are targets (lateral ones mirrored for the right arm), reached by `amount`
+        bpose = {n: neutral.get(n, 0.0) + amount * (v * (sgn if any(s in n for s in lateral) else 1.0)
+                                                    - neutral.get(n, 0.0))
                  for n, v in body.items()}
         track.key(out, **pose).key(hold, **pose)
         track.key(out, **bpose).key(hold, **bpose)
         track.key(back, **neutral_arm)
         track.key(back, **{n: neutral.get(n, 0.0) for n in body_keys})
-        del arm_names, other
         t, k = back + 0.15 / speed, k + 1
     plan = standing_plan(subject, feet, prints, track, wanders=_sway(rng, 0.5))
     return realize(subject, feet, plan, _frames(seconds, rate), rate=rate)

@@ -21,7 +21,7 @@ from mocap.rigs import Rig, Site, load_rig, rig_to_dict
 from mocap.skeleton import Skeleton
 from mocap.synth.spec import SubjectSpec
 
-__all__ = ["Subject", "draw_subject", "subject_from_rig", "SEGMENT_GROUPS", "SOLE_SITES"]
+__all__ = ["SEGMENT_GROUPS", "SOLE_SITES", "Subject", "draw_subject", "subject_from_rig"]
 
 #: Joints (by name without the ``_l``/``_r`` side) whose segments share one length factor.
 SEGMENT_GROUPS = {

@@ -18,7 +18,7 @@ from mocap.errors import FormatError
 from mocap.motion import Motion
 from mocap.rigs import Rig, rig_from_dict
 
-__all__ = ["Truth", "TRUTH_KEYS", "TRUTH_VERSION"]
+__all__ = ["TRUTH_KEYS", "TRUTH_VERSION", "Truth"]
 
 TRUTH_VERSION = 1
 
@@ -165,14 +165,14 @@ class Truth:
             "gap_fraction": float(self.gap_mask.mean()),
             "dropout_fraction": float(self.dropout_mask.mean()),
             "occluded_fraction": float(self.occlusion_mask.mean()),
-            "swaps": int(len(self.swap_events)), "swapped_samples": int(self.swap_mask.sum()),
+            "swaps": len(self.swap_events), "swapped_samples": int(self.swap_mask.sum()),
             "spikes": int(self.spike_mask.sum()),
             "noise_sigma_mm": float(np.nanstd(self.noise[ok]) * 1000) if ok.any() else 0.0,
             "measurement_error_median_mm": float(np.median(err) * 1000) if err.size else 0.0,
             "measurement_error_p95_mm": float(np.percentile(err, 95) * 1000) if err.size else 0.0,
             "soft_tissue_rms_mm": float(np.sqrt((st ** 2).mean()) * 1000),
             "soft_tissue_max_mm": float(st.max() * 1000) if st.size else 0.0,
-            "cameras": int(len(self.camera_names)),
+            "cameras": len(self.camera_names),
         }
         return out
 
@@ -189,13 +189,12 @@ class Truth:
         path = Path(path)
         if path.suffix.lower() != ".npz":
             raise FormatError(path, None, "a truth file must end in .npz")
-        with atomic_path(path) as tmp:
-            with open(tmp, "wb") as fh:
-                np.savez_compressed(fh, **self.to_arrays())
+        with atomic_path(path) as tmp, open(tmp, "wb") as fh:
+            np.savez_compressed(fh, **self.to_arrays())
         return path
 
     @classmethod
-    def load(cls, path: str | Path) -> "Truth":
+    def load(cls, path: str | Path) -> Truth:
         path = Path(path)
         try:
             with np.load(path, allow_pickle=False) as data:

@@ -118,7 +118,14 @@ def run(args: argparse.Namespace) -> int:
     from mocap.atomic import atomic_write_text
     from mocap.errors import SpecificationError
     from mocap.rigs import rig_from_file
-    from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, OpticalSpec, SubjectSpec, synthesize
+    from mocap.synth import (
+        ArtifactSpec,
+        CaptureSpec,
+        MotionSpec,
+        OpticalSpec,
+        SubjectSpec,
+        synthesize,
+    )
 
     out, truth_path = Path(args.output), Path(args.truth)
     ext = out.suffix.lower()
