@@ -105,17 +105,18 @@ def default_venv() -> Path:
 def opensim_python(venv: Path, log) -> Path | None:
     """The python of a venv that has ``opensim``, creating the venv and installing it if needed."""
     py = venv / "bin" / "python"
-    if py.exists() and subprocess.run([py, "-c", "import opensim"], capture_output=True).returncode == 0:
+    if py.exists() and subprocess.run([py, "-c", "import opensim"], capture_output=True, check=False).returncode == 0:
         return py
     log(f"installing opensim from PyPI into its own venv {venv} (once; ~70 MB)")
     try:
         if not py.exists():
             subprocess.run([sys.executable, "-m", "venv", str(venv)], check=True, capture_output=True)
-        proc = subprocess.run([py, "-m", "pip", "install", "-q", "opensim"], capture_output=True, text=True)
+        proc = subprocess.run([py, "-m", "pip", "install", "-q", "opensim"], capture_output=True, text=True,
+                              check=False)
         if proc.returncode != 0:
             log(f"pip install opensim failed: {proc.stderr.strip().splitlines()[-1:] or proc.returncode}")
             return None
-        if subprocess.run([py, "-c", "import opensim"], capture_output=True).returncode != 0:
+        if subprocess.run([py, "-c", "import opensim"], capture_output=True, check=False).returncode != 0:
             log("opensim installed but does not import")
             return None
     except (OSError, subprocess.CalledProcessError) as exc:
@@ -128,7 +129,7 @@ def run_opensim(py: Path, log) -> dict | None:
     with tempfile.TemporaryDirectory() as tmp:
         script = Path(tmp) / "opensim_ik.py"
         script.write_text(OPENSIM_SCRIPT)
-        proc = subprocess.run([py, str(script), str(DATA), tmp], capture_output=True, text=True)
+        proc = subprocess.run([py, str(script), str(DATA), tmp], capture_output=True, text=True, check=False)
     lines = [ln for ln in proc.stdout.splitlines() if ln.startswith("{")]
     if proc.returncode != 0 or not lines:
         log(f"OpenSim's IK failed: {proc.stderr.strip()[-500:]}")
@@ -151,7 +152,7 @@ def run_ours(log) -> dict:
 
     static = load(DATA / "subject01_static.trc")
     walk = load(DATA / "subject01_walk1.trc")
-    rig, markers = load_template("human", "gait2354")
+    _, markers = load_template("human", "gait2354")
     t0 = time.perf_counter()
     result = calibrate(static, markers, options=CalibrationOptions(offset_prior=placement_sigma("gait2354")))
     calib_seconds = time.perf_counter() - t0

@@ -8,17 +8,22 @@ one joint least-squares problem over a set of frames chosen from the trial, whos
 - the poses ``q (K, D)`` of the ``K`` frames used, bounded by the joint limits,
 
 with priors that keep the offsets near the marker set's nominal placements (scaled with their body, as
-OpenSim scales markers) and the scales near a uniform scale estimated from the subject's height, and
-an optional left/right symmetry prior. The objective, in metres, is ::
+OpenSim scales markers), the scales near a uniform scale estimated from the subject's height, left and
+right alike and consecutive collinear pieces of a chain alike. The objective, in metres, is ::
 
     ½ Σₖ Σₘ wₘ vₖₘ ‖xₘ(qₖ, s, o) − yₖₘ‖² / σ² + ½ Σₘ ‖oₘ − (B s)ⱼₘ o⁰ₘ‖² / σₒ²
-      + ½ Σᵢ (sᵢ − s₀)² / (σₛ s₀)² + ½ Σ₍ₗ,ᵣ₎ (sₗ − sᵣ)² / (σ_sym s₀)² + ½ ε Σₖ ‖qₖ‖²
+      + ½ Σᵢ (sᵢ − s₀)² / (σₛ s₀)² + ½ Σ₍ₗ,ᵣ₎ (sₗ − sᵣ)² / (σ_sym s₀)² + ½ Σ₍ᵢ,ₖ₎ (sᵢ − sₖ)² / (σ_chain s₀)²
+      + ½ ε Σₖ ‖qₖ‖²
 
-(``v`` is 0 where a sample is missing, ``B`` :meth:`CalibrationModel.body_scale_matrix`). After the
-solve the data term's Gauss–Newton information about the lengths and offsets, with the poses profiled
-out (a Schur complement), tells which of them the trial actually determines; the rest are reported as
-held by the priors. A static trial is reduced to its median posture: it fixes the poses and most
-offsets, but cannot separate a segment's length from the offsets of the markers along it.
+(``v`` is 0 where a sample is missing, ``B`` :meth:`CalibrationModel.body_scale_matrix`), solved by
+:func:`retarget.calibrate_model.solve_joint`. The trial is first tracked frame to frame by
+``retarget.ik`` on the uniformly scaled template; the ``K`` frames are then chosen in joint space
+(every joint that moves gets its extremes) among those with the fewest gaps, and their tracked poses
+start the solve. After the solve the data term's Gauss–Newton information about the lengths and
+offsets, with the poses profiled out (a Schur complement), tells which of them the trial actually
+determines; the report lists the rest as held by the priors. A static trial is reduced to its median
+posture: it fixes the poses and the markers' positions, but cannot separate a segment's length from
+where its markers sit along it.
 
 Shapes: ``K`` frames used, ``D`` DOFs, ``S`` length parameters, ``M`` markers. Metres and radians.
 """
@@ -50,14 +55,14 @@ __all__ = [
     "CalibrationOptions",
     "CalibrationResult",
     "calibrate",
-    "select_frames",
     "estimate_uniform_scale",
-    "is_static",
     "fit_poses",
+    "is_static",
     "reseed_frames",
-    "track_trial",
-    "subject_rig_dict",
     "save_subject",
+    "select_frames",
+    "subject_rig_dict",
+    "track_trial",
 ]
 
 
@@ -193,10 +198,12 @@ def _centred(positions: np.ndarray) -> np.ndarray:
 
 
 def is_static(positions: np.ndarray, *, threshold: float = 0.02) -> bool:
-    """True if no marker moves relative to the others by more than ``threshold`` (m, std over time).
+    """True if the typical (median) marker moves relative to the others by less than ``threshold``
+    (m, standard deviation over time).
 
     ``positions (F, M, 3)`` metres with NaN gaps. The centroid of each frame is removed first, so a
-    subject who sways or steps but holds a posture still counts as static.
+    subject who sways but holds a posture still counts as static (measured on mocap.synth: T- and
+    A-poses with sway 6–7 mm, walk, squat and rom 80–130 mm).
     """
     if positions.shape[0] < 3:
         return True
@@ -206,7 +213,7 @@ def is_static(positions: np.ndarray, *, threshold: float = 0.02) -> bool:
         return True
     with _quiet_nan():
         sd = np.sqrt(np.nansum(np.nanvar(rel[:, ok], axis=0), axis=-1))  # (M_ok,)
-    return bool(np.nanpercentile(sd, 90) < threshold)
+    return bool(np.nanmedian(sd) < threshold)
 
 
 def select_frames(positions: np.ndarray, n: int, *, gap_slack: int | None = None,
@@ -221,7 +228,7 @@ def select_frames(positions: np.ndarray, n: int, *, gap_slack: int | None = None
     root's scaled by its range over the trial (at least 10°), so every joint that moves gets its
     extremes; otherwise on the centroid-relative marker configuration. Returns sorted frame indices.
     """
-    F, M = positions.shape[:2]
+    M = positions.shape[1]
     gaps = np.isnan(positions[..., 0]).sum(axis=1)
     usable = gaps < M
     if poses is not None:
@@ -350,7 +357,7 @@ def fit_poses(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, weigh
     way) is solved again from the poses of the frames that fit best (:func:`reseed_frames`). A small,
     self-contained solver for the calibration's starting poses; ``retarget.ik`` is the production one.
     """
-    K, M = y.shape[:2]
+    K = y.shape[0]
     vis = np.isfinite(y[..., 0])
     w = vis * np.asarray(weights, float)[None]
     q = skeleton.zero_pose(K)
@@ -557,7 +564,7 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     static = is_static(Y_all) if opts.static is None else bool(opts.static)
     median = static and opts.frames is None
     if opts.frames is not None:
-        frames = np.asarray(sorted(set(int(f) for f in opts.frames)), dtype=int)
+        frames = np.asarray(sorted({int(f) for f in opts.frames}), dtype=int)
         if frames.size == 0 or frames.min() < 0 or frames.max() >= trajectories.n_frames:
             raise SpecificationError(f"frames must be indices in [0, {trajectories.n_frames}), got {list(opts.frames)}")
     elif median:

@@ -50,15 +50,14 @@ __all__ = [
     "JointProblem",
     "JointSolution",
     "mirror_joint_name",
+    "parameter_sd",
+    "shape_information",
+    "single_threaded_blas",
     "solve_joint",
     "solve_joint_ipopt",
-    "shape_information",
-    "parameter_sd",
-    "single_threaded_blas",
 ]
 
 _EPS_LEN = 1e-6  # offsets shorter than this (m) are not segments
-_TRACE = False  # print the solver's iterations (debugging)
 
 
 def mirror_joint_name(name: str) -> str | None:
@@ -326,7 +325,7 @@ def single_threaded_blas() -> Iterator[None]:
     try:
         yield
     finally:
-        _BLAS_SET_LOCAL(old if old > 0 else 0)
+        _BLAS_SET_LOCAL(max(0, old))
 
 
 class JointProblem(NamedTuple):
@@ -402,7 +401,7 @@ def _reduced_step(blocks, lam: float, fq: np.ndarray, ft: np.ndarray, dq_fix: np
     complement); ``D`` is ``diag H`` floored at 10⁻⁶ of its mean so flat directions are damped too.
     """
     H_qq, H_qt, H_tt, g_q, g_t = blocks
-    K, D = fq.shape
+    D = fq.shape[1]
     P = ft.size
     # gradient plus the coupling to the prescribed (fixed) moves
     gq = g_q + (H_qq @ dq_fix[..., None])[..., 0] + H_qt @ dt_fix
@@ -452,7 +451,6 @@ def solve_joint(model: CalibrationModel, pb: JointProblem, q0: np.ndarray, theta
 
 def _solve_joint(model, pb, q0, theta0, max_iter, tol) -> JointSolution:
     t0 = time.perf_counter()
-    K, D = q0.shape
     lo_q, hi_q = pb.q_lower, pb.q_upper
     lo_t, hi_t = pb.theta_lower, pb.theta_upper
     q = np.clip(q0, lo_q, hi_q)
@@ -482,8 +480,6 @@ def _solve_joint(model, pb, q0, theta0, max_iter, tol) -> JointSolution:
         predicted = _quadratic_decrease(blocks, q_new - q, t_new - theta)
         c_new = _cost(model, pb, q_new, t_new)
         rho = (cost - c_new) / predicted if predicted > 0 else -1.0
-        if _TRACE:
-            print(f"  lm {it:3d} cost {cost:.6g} -> {c_new:.6g}  rho {rho:.2f}  lambda {lam:.1e}  free {fq.mean():.2f}")
         if c_new < cost:
             rel = (cost - c_new) / max(cost, 1e-300)
             q, theta, cost = q_new, t_new, c_new

@@ -35,14 +35,14 @@ from mocap.skeleton import Skeleton
 from mocap.units import ZUP_FROM_YUP
 
 __all__ = [
-    "OpenSimMarker",
-    "read_marker_set",
-    "opensim_body_transforms",
-    "to_marker_specs",
     "GAIT2354_BODY_MAP",
-    "GAIT2354_JOINT_OVERRIDES",
     "GAIT2354_DEFAULT_POSE",
+    "GAIT2354_JOINT_OVERRIDES",
+    "OpenSimMarker",
     "body_origins_from_model",
+    "opensim_body_transforms",
+    "read_marker_set",
+    "to_marker_specs",
 ]
 
 
@@ -172,6 +172,14 @@ def _transform(R: np.ndarray, t: np.ndarray) -> np.ndarray:
     return T
 
 
+def _joint_frame(joint: ET.Element, tag: str, frames: dict) -> tuple[str, np.ndarray]:
+    """(body, body_T_frame) of a joint's parent or child frame: one of its offset frames, or a body."""
+    name = (joint.findtext(tag) or "").strip()
+    if name in frames:
+        return frames[name]
+    return name.rstrip("/").split("/")[-1], np.eye(4)
+
+
 def opensim_body_transforms(path: str | Path) -> dict[str, np.ndarray]:
     """World transforms ``(4, 4)`` of every body of an OpenSim 4 ``.osim`` model at its default pose.
 
@@ -185,10 +193,7 @@ def opensim_body_transforms(path: str | Path) -> dict[str, np.ndarray]:
     path, root = _parse(path)
     defaults = {c.get("name"): float(c.findtext("default_value", "0")) for c in root.iter("Coordinate")}
     world: dict[str, np.ndarray] = {"ground": np.eye(4)}
-    joints = []
-    for js in root.iter("JointSet"):
-        for j in js.find("objects") if js.find("objects") is not None else []:
-            joints.append(j)
+    joints = [j for js in root.iter("JointSet") if js.find("objects") is not None for j in js.find("objects")]
     if not joints:
         raise FormatError(path, None, "no <JointSet> joints (only OpenSim 4 models are supported)")
     pending = list(joints)
@@ -203,14 +208,8 @@ def opensim_body_transforms(path: str | Path) -> dict[str, np.ndarray]:
                 o = _floats(f.findtext("orientation"), 3, where, path)
                 frames[f.get("name")] = (body, _transform(_rotation_xyz(o), t))
 
-            def frame(tag: str):
-                name = (j.findtext(tag) or "").strip()
-                if name in frames:
-                    return frames[name]
-                return name.rstrip("/").split("/")[-1], np.eye(4)
-
-            parent, P_T_F = frame("socket_parent_frame")
-            child, C_T_M = frame("socket_child_frame")
+            parent, P_T_F = _joint_frame(j, "socket_parent_frame", frames)
+            child, C_T_M = _joint_frame(j, "socket_child_frame", frames)
             if parent not in world:
                 continue
             F_T_M = np.eye(4)

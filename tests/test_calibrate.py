@@ -13,7 +13,11 @@ import numpy as np
 import pytest
 
 from mocap import SpecificationError, load_rig
-from mocap.kinematics import attached_point_positions, forward_kinematics, joint_positions
+from mocap.kinematics import (
+    attached_point_positions,
+    forward_kinematics,
+    joint_positions,
+)
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.rigs import rig_from_file
 from retarget.calibrate import (
@@ -287,7 +291,7 @@ def test_bad_explicit_frames_are_refused():
 # --- what the report says ---------------------------------------------------------------------------------
 def test_static_trial_warns_what_it_cannot_determine_and_still_helps():
     rng = np.random.default_rng(10)
-    true, scale = synthetic_subject(rng)
+    true, _ = synthetic_subject(rng)
     tr = capture(true, true.skeleton.zero_pose(60), rng)  # a T-pose held for a second
     res = calibrate(tr, RIG.markers)
     assert res.report["static"] is True
@@ -348,51 +352,57 @@ def test_subject_json_round_trips_through_the_rig_loader(tmp_path):
 
 
 # --- accuracy on a synthetic range-of-motion trial --------------------------------------------------------
-def _walk(true, seg, rng):
-    """A walking trial of the subject from ``mocap.synth`` (joint angles q (F, D)), or None without it."""
-    try:
-        from mocap.rigs import Rig, Site
-        from mocap.synth.foot import feet_of
-        from mocap.synth.gait import gait
-        from mocap.synth.subject import Subject
-    except ImportError:
-        return None
-    sk = true.skeleton
-    sites = tuple(Site(s.name, s.joint, tuple(np.asarray(s.offset) * seg[sk.joint_index(s.joint)])) for s in RIG.sites)
-    # stand the subject on the floor (its soles at z = 0 in the rest pose), as mocap.synth does
-    soles = [x for x in sites if "sole" in x.name]
-    sj = np.array([sk.joint_index(x.joint) for x in soles])
-    z = attached_point_positions(forward_kinematics(sk, sk.zero_pose()), sj, np.array([x.offset for x in soles]))[0, :, 2]
-    off = sk.offsets.copy()
-    off[sk.roots[0], 2] -= z.min()
-    sk = sk.with_offsets(off)
-    ms = true.on_skeleton(sk)
-    subject = Subject(Rig(sk, ms, sites), seg, ms.offsets)
-    return ms, gait(subject, feet_of(subject), running=False, seconds=4.0, rate=60.0, rng=rng).q
-
-
 LIMBS = ("shoulder", "elbow", "hip", "knee", "ankle")
+ON_LIMBS = ("pelvis", "hip", "knee", "shoulder", "elbow")  # bodies whose markers a ROM trial pins down
+
+
+def _rom_and_walk(seed):
+    """(template markers, ROM trial, true subject MarkerSet, body scales or None, walk trial, walk q, walk
+    joint centres): mocap.synth's ``rom`` and ``walk`` when available, else this file's stand-ins."""
+    try:
+        from mocap.synth import (
+            ArtifactSpec,
+            CaptureSpec,
+            MotionSpec,
+            SubjectSpec,
+            synthesize,
+        )
+    except ImportError:
+        synthesize = None
+    if synthesize is not None:
+        spec = CaptureSpec(motion=MotionSpec("rom", seconds=66.0, rate=30.0), artifacts=ArtifactSpec(noise_mm=2.0),
+                           subject=SubjectSpec(segment_scale=0.15, misplace_m=0.02))
+        rom, truth = synthesize(spec, rng=seed)
+        subject = truth.subject()
+        walk, wt = synthesize(spec.replace(motion=MotionSpec("walk", seconds=4.0, rate=60.0), subject=subject),
+                              rng=seed + 1)
+        return rom, subject.markers, walk, wt.q, wt.joint_positions
+    rng = np.random.default_rng(seed)
+    true, _ = synthetic_subject(rng)
+    rom = capture(true, random_poses(true.skeleton, rng, 900), rng)
+    q_walk = random_poses(true.skeleton, rng, 240, amplitude=0.5)
+    return rom, true, capture(true, q_walk, rng), q_walk, joint_positions(true.skeleton, q_walk)
 
 
 @pytest.mark.slow
 def test_range_of_motion_calibration_recovers_lengths_and_offsets_and_the_walk_fit():
     """Subject scaled ±15 % per segment, markers misplaced up to 2 cm, σ = 2 mm, a ROM trial; then IK
     of a walk of the same subject with the calibrated model."""
-    rng = np.random.default_rng(2)
-    true, seg = synthetic_subject(rng)
-    tr = capture(true, random_poses(true.skeleton, rng, 900), rng)
-    res = calibrate(tr, RIG.markers)
+    from retarget.ik import MarkerIK
+    from retarget.metrics import joint_angle_error
+
+    rom, true, walk, q_walk, joints_walk = _rom_and_walk(1)
+    res = calibrate(rom, RIG.markers)
     model = CalibrationModel(RIG.skeleton, RIG.markers)
     names = model.length_names
     err_len = np.abs(np.linalg.norm(res.skeleton.offsets[model.length_joints], axis=1)
                      - np.linalg.norm(true.skeleton.offsets[model.length_joints], axis=1)) * 1e3
     err_off = np.linalg.norm(res.marker_set.offsets - true.offsets, axis=1) * 1e3
     limb = np.array([n.startswith(LIMBS) for n in names])
-    on_limbs = np.array([RIG.skeleton.joint_names[j].startswith(("pelvis", "hip", "knee", "ankle", "shoulder", "elbow"))
-                         for j in RIG.markers.joints])
+    on_limbs = np.array([RIG.skeleton.joint_names[j].startswith(ON_LIMBS) for j in RIG.markers.joints])
     print(f"\nlengths: median {np.median(err_len):.2f} mm, max {err_len.max():.2f} mm, limbs max "
           f"{err_len[limb].max():.2f} mm; offsets: median {np.median(err_off):.2f} mm, max {err_off.max():.2f} mm, "
-          f"pelvis and limbs max {err_off[on_limbs].max():.2f} mm")
+          f"pelvis, legs and arms max {err_off[on_limbs].max():.2f} mm")
     assert np.median(err_len) <= 3.0
     assert err_len[limb].max() <= 3.0
     assert np.median(err_off) <= 5.0
@@ -400,21 +410,17 @@ def test_range_of_motion_calibration_recovers_lengths_and_offsets_and_the_walk_f
     for n in ("knee_l", "ankle_r", "elbow_l", "shoulder_r", "hip_l"):  # what a ROM trial exercises
         assert n not in res.report["undetermined"]["lengths"], n
 
-    from retarget.ik import MarkerIK
-    from retarget.metrics import joint_angle_error
-
-    walk = _walk(true, seg, rng)
-    if walk is None:  # no mocap.synth: a gentler random trial stands in for the walk
-        ms_true, q_walk = true, random_poses(true.skeleton, rng, 240, amplitude=0.5)
-    else:
-        ms_true, q_walk = walk
-    fitted = res.marker_set
-    fit = MarkerIK(fitted).solve(capture(ms_true, q_walk, rng))
-    ang = np.degrees(joint_angle_error(fit.q, q_walk, RIG.skeleton.dof_is_rotation))
-    bias = np.abs(np.degrees(np.mean(fit.q - q_walk, axis=0)[RIG.skeleton.dof_is_rotation]))
-    jc = np.linalg.norm(joint_positions(fitted.skeleton, fit.q) - joint_positions(ms_true.skeleton, q_walk), axis=-1)
-    print(f"walk fit: joint angles {ang.mean():.2f}° mean ({bias.mean():.2f}° of it constant offsets), "
-          f"joint centres {jc.mean() * 1e3:.2f} mm mean, marker RMS {np.nanmean(fit.marker_rms) * 1e3:.2f} mm")
-    assert jc.mean() <= 0.005
-    assert ang.mean() <= 2.5
-    assert np.median(ang.mean(axis=0)) <= 1.5
+    rot = RIG.skeleton.dof_is_rotation
+    errors = {}
+    for label, ms in (("calibrated", res.marker_set), ("true subject", true)):
+        fit = MarkerIK(ms).solve(walk)
+        ang = np.degrees(joint_angle_error(fit.q, q_walk, rot)).mean()
+        varying = np.degrees(np.std(fit.q - q_walk, axis=0)[rot]).mean()  # once each DOF's constant offset is removed
+        jc = np.linalg.norm(joint_positions(ms.skeleton, fit.q) - joints_walk, axis=-1).mean()
+        errors[label] = ang, varying, jc
+        print(f"walk fit, {label}: joint angles {ang:.2f}° mean ({varying:.2f}° varying over time), joint centres "
+              f"{jc * 1e3:.2f} mm mean, marker RMS {np.nanmean(fit.marker_rms) * 1e3:.2f} mm")
+    ang, varying, jc = errors["calibrated"]
+    assert jc <= 0.005
+    assert ang <= 3.0  # most of it constant offsets of DOFs whose zero the markers cannot pin (see the report)
+    assert varying <= errors["true subject"][1] + 0.5

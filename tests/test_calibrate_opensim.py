@@ -15,7 +15,12 @@ import pytest
 
 from mocap import SpecificationError, load_rig
 from mocap.io import load
-from retarget.markersets import BUILTIN_MARKER_SETS, builtin_path, load_marker_set, placement_sigma
+from retarget.markersets import (
+    BUILTIN_MARKER_SETS,
+    builtin_path,
+    load_marker_set,
+    placement_sigma,
+)
 from retarget.opensim_markerset import (
     GAIT2354_BODY_MAP,
     GAIT2354_DEFAULT_POSE,

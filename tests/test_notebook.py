@@ -18,7 +18,7 @@ NOTEBOOK = ROOT / "notebooks" / "skeleton_fitting.ipynb"
 OPENSIM = ROOT / "tests" / "data" / "opensim"
 
 CASES = {
-    "synthetic-small": {"TRIAL": "synthetic", "ROM_SECONDS": 5.0, "N_FRAMES": 12, "SEED": 3},
+    "synthetic-small": {"TRIAL": "synthetic", "ROM_SECONDS": 20.0, "N_FRAMES": 15, "SEED": 3},
     "opensim-subject01": {"TRIAL": str(OPENSIM / "subject01_static.trc"),
                           "FIT_TRIAL": str(OPENSIM / "subject01_walk1.trc"), "MARKERSET": "gait2354",
                           "OPENSIM_MODEL": str(OPENSIM / "subject01_simbody.osim")},

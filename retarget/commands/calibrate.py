@@ -30,7 +30,7 @@ OpenSim MarkerSet .xml/.osim, or a built-in name: gait2354 (OpenSim's gait2354 p
 examples:
   retarget calibrate rom.c3d -o subject.json --report calibration.json
   retarget calibrate static.trc --markerset gait2354 -o subject01.json
-  retarget calibrate static.c3d --height 1.82 --frames 1 -o subject.json
+  retarget calibrate static.c3d --static --height 1.82 -o subject.json
   retarget calibrate rom.c3d --markerset mylab.toml --no-symmetry -o subject.json
   retarget fit walk.c3d --subject subject.json -o walk.bvh
 """
@@ -67,7 +67,6 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 def load_template(rig_name: str, markerset: str | None):
     """The template rig and its marker set (the rig's own, or ``markerset`` on the rig's skeleton)."""
     from mocap.rigs import load_rig
-
     from retarget.markersets import load_marker_set
 
     rig = load_rig(rig_name)

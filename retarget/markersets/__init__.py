@@ -62,7 +62,11 @@ def load_marker_set(spec: str | Path, skeleton: Skeleton, *, base: MarkerSet | N
     path = Path(spec)
     ext = path.suffix.lower()
     if ext in (".xml", ".osim"):
-        from retarget.opensim_markerset import body_origins_from_model, read_marker_set, to_marker_specs
+        from retarget.opensim_markerset import (
+            body_origins_from_model,
+            read_marker_set,
+            to_marker_specs,
+        )
 
         origins = body_origins_from_model(path) if ext == ".osim" else None
         return MarkerSet(skeleton, tuple(to_marker_specs(read_marker_set(path), skeleton, body_origins=origins)))
