@@ -162,8 +162,12 @@ def run_demo(out_dir: str | Path, options: DemoOptions = DemoOptions()) -> dict:
         return res
 
     fit = st.run("fit", fit_stage)
+    from mocap.reparametrize import q_for_skeleton
+
     written = load(out / f"{o.motion}_fit.bvh", units="cm")
-    violations = fitted.skeleton.limit_violations(written.q, tol=1e-6) if written.q.shape == fit.q.shape else None
+    q_written = q_for_skeleton(written, fitted.skeleton)
+    # BVH stores degrees with 6 decimals: allow that rounding when checking the limits
+    violations = fitted.skeleton.limit_violations(q_written, tol=1e-6)
     angle_err = _wrap_deg(fit.q[:, 6:] - truth.q[:, 6:])
     jc_true = truth.joint_positions
     jc_fit = joint_positions(fitted.skeleton, fit.q)

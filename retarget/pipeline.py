@@ -58,9 +58,9 @@ def capture_rig(subject: str | None = None, rig: str = "human", markerset: str |
         return load_rig(str(subject))
     base = load_rig(rig)
     if markerset:
-        from retarget.markerset_file import load_marker_set
+        from retarget.markersets import load_marker_set
 
-        ms = load_marker_set(markerset, base.skeleton)
+        ms = load_marker_set(markerset, base.skeleton, base=base.markers)
         return Rig(base.skeleton, ms, base.sites, base.source_units, base.source_up, base.description, base.meta)
     return base
 
@@ -71,10 +71,13 @@ def calibrate_subject(trial: str | Path | Trajectories, out_json: str | Path, *,
     """Calibrate a subject on ``trial`` and write it to ``out_json``; returns the calibration report."""
     from mocap.io import load
     from retarget.calibrate import CalibrationOptions, calibrate, save_subject
+    from retarget.markersets import placement_sigma
 
     traj = load(trial) if not isinstance(trial, Trajectories) else trial
     template = capture_rig(None, rig, markerset)
-    result = calibrate(traj, template.markers, options=CalibrationOptions(progress=log))
+    prior = placement_sigma(markerset) if markerset else None
+    extra = {} if prior is None else {"offset_prior": prior}
+    result = calibrate(traj, template.markers, options=CalibrationOptions(progress=log, **extra))
     save_subject(result, out_json, sites=template.sites, template_meta=template.meta)
     if report_json:
         write_json(report_json, result.report)

@@ -63,7 +63,7 @@ def human():
         sz = Z if s > 0 else neg(Z)
         sy = Y if s > 0 else neg(Y)
         joint(f"clavicle_{side}", "spine_upper", [0, s * 0.03, 0.11], [
-            rot(f"clavicle_{side}_elev", sx, -10, 30), rot(f"clavicle_{side}_prot", neg(sz), -20, 25)])
+            rot(f"clavicle_{side}_elev", sx, -35, 30), rot(f"clavicle_{side}_prot", neg(sz), -20, 25)])
         joint(f"shoulder_{side}", f"clavicle_{side}", [0, s * 0.16, 0], [
             rot(f"shoulder_{side}_abd", sx, -95, 95), rot(f"shoulder_{side}_flex", neg(sz), -60, 100),
             rot(f"shoulder_{side}_rot", sy, -80, 80)])
