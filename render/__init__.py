@@ -10,7 +10,8 @@ The pieces, from the bottom up:
 - :mod:`render.camera` -- pinhole cameras with OpenCV intrinsics;
 - :mod:`render.views`, :mod:`render.clip` -- skeletons, markers, residuals, trails, panels, HUD;
 - :mod:`render.video` -- MP4 (OpenCV ``mp4v``), PNG, contact sheets;
-- :mod:`render.examples` -- the seed's car, robot arm and skeleton.
+- :mod:`render.examples` -- the seed's car, robot arm and skeleton (``python -m render OUT_DIR``
+  writes them as videos).
 
 ``import render`` needs no OpenGL: the context is created on first render.
 """
