@@ -465,8 +465,8 @@ def fit_span_tangents(dense: Channels, rates: Channels, i: np.ndarray, j: np.nda
     deviation of the Hermite curve from the dense values at up to ``samples`` evenly spread interior
     frames, plus ``λ·|tangent − rate|²`` with ``λ`` 10⁻⁹ of the basis energy (10⁻³ for a span with one
     interior frame, which alone cannot fix two tangents). A span without interior frames keeps the
-    rates. A dense curve that is a cubic of time is reproduced exactly. Returns ``(out at i, in at j)``, each ``Channels (B, …)``
-    in the keys' own quaternion signs.
+    rates. A dense curve that is a cubic of time is reproduced exactly. Returns ``(out at i, in at j)``,
+    each ``Channels (B, …)`` in the keys' own quaternion signs.
     """
     i = np.asarray(i, dtype=np.int64)
     j = np.asarray(j, dtype=np.int64)
@@ -490,25 +490,27 @@ def fit_span_tangents(dense: Channels, rates: Channels, i: np.ndarray, j: np.nda
     lam = np.where(n_int == 1, 1e-3, 1e-9) * (a11 + a22) + 1e-15
     det = (a11 + lam) * (a22 + lam) - a12 * a12
 
+    # Σ_s h10·r and Σ_s h11·r with r = x_s − h00·x0 − h01·x1, without forming r
+    c10 = (np.sum(h10 * h00, 1), np.sum(h10 * h01, 1))
+    c11 = (np.sum(h11 * h00, 1), np.sum(h11 * h01, 1))
+    has = n_int > 0
+
     def solve(x0, x1, xs, d0, d1):
         # unknowns A = dt·b₀, B = dt·a₁ per component; x0, x1 (B, C…), xs (B, S, C…)
         ext = (slice(None),) + (None,) * (x0.ndim - 1)
-        r = xs - h00[(...,) + (None,) * (x0.ndim - 1)] * x0[:, None] - h01[(...,) + (None,) * (x0.ndim - 1)] * x1[:, None]
-        w10 = h10[(...,) + (None,) * (x0.ndim - 1)]
-        w11 = h11[(...,) + (None,) * (x0.ndim - 1)]
-        A0 = dt[ext] * d0
-        B0 = dt[ext] * d1
-        b1 = np.sum(w10 * r, 1) + lam[ext] * A0
-        b2 = np.sum(w11 * r, 1) + lam[ext] * B0
+        flat = xs.reshape(xs.shape[0], xs.shape[1], -1)
+        s10 = np.einsum("bs,bsc->bc", h10, flat).reshape(x0.shape) - c10[0][ext] * x0 - c10[1][ext] * x1
+        s11 = np.einsum("bs,bsc->bc", h11, flat).reshape(x0.shape) - c11[0][ext] * x0 - c11[1][ext] * x1
+        b1 = s10 + (lam * dt)[ext] * d0
+        b2 = s11 + (lam * dt)[ext] * d1
         A = ((a22 + lam)[ext] * b1 - a12[ext] * b2) / det[ext]
         Bv = ((a11 + lam)[ext] * b2 - a12[ext] * b1) / det[ext]
-        has = (n_int > 0)[ext]
-        return np.where(has, A / dt[ext], d0), np.where(has, Bv / dt[ext], d1)
+        return np.where(has[ext], A / dt[ext], d0), np.where(has[ext], Bv / dt[ext], d1)
 
     q0, q1 = dense.rot[i], dense.rot[j]
     s1 = _align(q0, q1)
     qs = dense.rot[ks]
-    qs = qs * _align(q0[:, None], qs)
+    qs = qs * np.where(np.einsum("bsrc,brc->bsr", qs, q0) < 0.0, -1.0, 1.0)[..., None]
     out_r, in_r = solve(q0, s1 * q1, qs, rates.rot[i], s1 * rates.rot[j])
     out_t, in_t = solve(dense.trans[i], dense.trans[j], dense.trans[ks], rates.trans[i], rates.trans[j])
     return Channels(out_r, out_t), Channels(s1 * in_r, in_t)

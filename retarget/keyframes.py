@@ -256,8 +256,8 @@ class _SpanErrors:
         np.maximum.at(out, edge, e)
         return out
 
-    def feasible_edges(self, i, j, *, probes=(0.5, 0.25, 0.75)) -> np.ndarray:
-        """Boolean mask of the feasible spans ``i[e] → j[e]``, screened at probe fractions first."""
+    def screen_edges(self, i, j, *, probes=(0.5, 0.25, 0.75, 0.125, 0.375, 0.625, 0.875)) -> np.ndarray:
+        """Mask of the spans ``i[e] → j[e]`` not yet refuted at the probe fractions (a cheap first pass)."""
         j = np.asarray(j, dtype=np.int64)
         i = np.broadcast_to(np.asarray(i, dtype=np.int64), j.shape)
         ctx = self.edge_context(i, j)
@@ -270,10 +270,16 @@ class _SpanErrors:
             k = i[idx] + np.clip(np.rint(p * span[idx]).astype(np.int64), 1, span[idx] - 1)
             e = self.frame_errors(i[idx], j[idx], k, ctx, idx)
             alive[idx[e > 1.0]] = False
+        return alive
+
+    def feasible_edges(self, i, j) -> np.ndarray:
+        """Boolean mask of the feasible spans ``i[e] → j[e]``: screened at probes, then every frame."""
+        j = np.asarray(j, dtype=np.int64)
+        i = np.broadcast_to(np.asarray(i, dtype=np.int64), j.shape)
+        alive = self.screen_edges(i, j)
         idx = np.flatnonzero(alive)
         if idx.size:
-            sub = None if ctx is None else (ctx[0].take(idx), ctx[1].take(idx))
-            alive[idx] = self.edge_errors(i[idx], j[idx], sub) <= 1.0
+            alive[idx] = self.edge_errors(i[idx], j[idx]) <= 1.0
         return alive
 
 
@@ -485,8 +491,10 @@ def _optimal_segment(ev: _SpanErrors, a: int, b: int, max_span: int, greedy: lis
 
     Layer ``L`` holds the frames first reached with ``L`` keys. Each frame is expanded once, towards
     every end not yet reached (within ``max_span`` and the root cut-off ``cone``), never stopping at
-    the first infeasible span. The frames of a layer are expanded in chunks, farthest first, so that
-    ends already reached from a farther frame are not tested again. Spans ``i → i+1`` and the greedy
+    the first infeasible span. The frames of a layer are expanded in chunks, farthest first: a chunk's
+    candidate spans are screened together at probe frames, then checked on every frame start by start,
+    so that ends already reached from a farther frame are not checked again. The search stops as
+    soon as the segment's end is reached. Spans ``i → i+1`` and the greedy
     solution's spans are known to be feasible and added without a test.
     """
     n = b - a + 1
@@ -523,11 +531,22 @@ def _optimal_segment(ev: _SpanErrors, a: int, b: int, max_span: int, greedy: lis
             ej = np.concatenate(ends)
             if si.size == 0:
                 continue
-            ok = ev.feasible_edges(si, ej)
-            for i, j in zip(si[ok], ej[ok]):
-                if count[j - a] > nxt:
-                    count[j - a] = nxt
-                    prev[j - a] = i
+            alive = ev.screen_edges(si, ej)
+            # full checks start by start, skipping ends an earlier (farther) start already reached
+            for i in order[c0:c0 + chunk]:
+                sel = alive & (si == i)
+                sel[sel] = count[ej[sel] - a] > nxt
+                if not sel.any():
+                    continue
+                js = ej[sel]
+                for j in js[ev.edge_errors(i, js) <= 1.0]:
+                    if count[j - a] > nxt:
+                        count[j - a] = nxt
+                        prev[j - a] = i
+                if count[n - 1] <= nxt:
+                    break
+            if count[n - 1] <= nxt:  # the end is reached: no later frame of this layer can do better
+                break
         frontier = np.flatnonzero(count == nxt) + a
         level = nxt
     path = [b]
@@ -727,7 +746,7 @@ def _resolve_contacts(motion: Motion, contacts) -> np.ndarray | None:
 
 
 def extract_keyframes(motion: Motion, tolerance: float, *, method: str = "optimal",
-                      interpolation: str = "slerp", contacts="auto", per_joint: bool = False,
+                      interpolation: str = "cubic", contacts="auto", per_joint: bool = False,
                       tips: bool = True, max_span: int | None = None) -> KeyframeResult:
     """Choose keys reproducing ``motion`` within ``tolerance`` metres on every frame and measured point.
 
@@ -736,7 +755,7 @@ def extract_keyframes(motion: Motion, tolerance: float, *, method: str = "optima
     motion : Motion
     tolerance : float, metres (> 0)
     method : ``"greedy"`` or ``"optimal"`` (module docstring)
-    interpolation : ``"slerp"`` or ``"cubic"`` (:mod:`mocap.interpolation`)
+    interpolation : ``"cubic"`` (default: glTF CUBICSPLINE, 2–4× fewer keys) or ``"slerp"`` (glTF LINEAR)
     contacts : ``"auto"`` (detect), ``"none"``/None, or ``(F, 2)`` bool; keys are forced where each
         contact run begins and ends
     per_joint : each joint gets its own key times (``keys.joint_frames``)

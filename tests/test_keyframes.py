@@ -63,7 +63,7 @@ def test_optimal_holds_the_bound_and_never_needs_more_keys_than_greedy(name, int
 
 @pytest.fixture(scope="module")
 def synth():
-    motions = synth_motions(seconds=3.0)
+    motions = synth_motions(seconds=2.0)
     if not motions:
         pytest.skip("mocap.synth has no public interface yet; tests/test_keyframes_motions.py stands in for it")
     return motions

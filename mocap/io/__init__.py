@@ -7,6 +7,8 @@ ext       load() returns                              default units / up     mod
 ``.trc``  :class:`~mocap.markers.Trajectories`        ``Units`` header, Y up :mod:`mocap.io.trc`
 ``.bvh``  :class:`~mocap.motion.Motion`               guessed, Y up          :mod:`mocap.io.bvh`
 ``.mot``  :class:`~mocap.io.mot.CoordinateTable`      degrees → radians      :mod:`mocap.io.mot`
+``.gltf``  (write only: Keyframes or Motion)           metres, Y up           :mod:`mocap.io.gltf`
+``.glb``   (write only: Keyframes or Motion)           metres, Y up           :mod:`mocap.io.gltf`
 ========  ==========================================  =====================  ====================
 
 Everything is converted into the internal frame (metres, Z up, radians) and remembers what the file
@@ -24,7 +26,8 @@ from typing import Any
 import numpy as np
 
 from mocap.errors import FormatError, SpecificationError
-from mocap.io import bvh, c3d, mot, trc
+from mocap.interpolation import Keyframes
+from mocap.io import bvh, c3d, gltf, mot, trc
 from mocap.io.mot import CoordinateTable
 from mocap.markers import Trajectories
 from mocap.motion import Motion
@@ -39,6 +42,7 @@ __all__ = [
     "WRITERS",
     "bvh",
     "c3d",
+    "gltf",
     "mot",
     "trc",
 ]
@@ -46,7 +50,7 @@ __all__ = [
 #: extension -> module whose ``read(path, **options)`` loads it
 READERS = {".bvh": bvh, ".c3d": c3d, ".trc": trc, ".mot": mot, ".sto": mot}
 #: extension -> (accepted object type, module whose ``write(obj, path, **options)`` saves it)
-WRITERS = {".bvh": (Motion, bvh), ".c3d": (Trajectories, c3d), ".trc": (Trajectories, trc),
+WRITERS = {".gltf": ((Keyframes, Motion), gltf), ".glb": ((Keyframes, Motion), gltf), ".bvh": (Motion, bvh), ".c3d": (Trajectories, c3d), ".trc": (Trajectories, trc),
            ".mot": (CoordinateTable, mot), ".sto": (CoordinateTable, mot)}
 
 
@@ -88,7 +92,8 @@ def save(obj: Trajectories | Motion | CoordinateTable, path: str | Path, **optio
     if isinstance(obj, Motion) and kind is Trajectories:
         obj = trajectories_from_motion(obj)
     if not isinstance(obj, kind):
-        raise SpecificationError(f"cannot save a {type(obj).__name__} as {ext}; {ext} holds {kind.__name__}")
+        held = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
+        raise SpecificationError(f"cannot save a {type(obj).__name__} as {ext}; {ext} holds {held}")
     module.write(obj, path, **options)
 
 

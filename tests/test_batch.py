@@ -1,0 +1,117 @@
+"""The batch runner: failing clips recorded, outputs atomic, re-runs resume, Dask gives the same outputs."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocap.io import load, save
+from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
+from retarget.batch import clip_hash, discover_clips, is_complete, run_batch
+from retarget.cli import main
+
+pytestmark = pytest.mark.slow
+
+STEPS = ("fit", "transfer", "keys")
+
+
+def make_clips(folder: Path, n: int, *, seconds: float = 1.0, broken: bool = False) -> list[Path]:
+    folder.mkdir(parents=True, exist_ok=True)
+    paths = []
+    for i in range(n):
+        traj, _ = synthesize(CaptureSpec(motion=MotionSpec("walk", seconds=seconds, rate=60.0),
+                                         artifacts=ArtifactSpec(noise_mm=1.0)), rng=100 + i)
+        p = folder / f"clip{i:02d}.c3d"
+        save(traj, p)
+        paths.append(p)
+    if broken:
+        good = paths[0].read_bytes()
+        (folder / "broken_truncated.c3d").write_bytes(good[: len(good) // 3])
+        (folder / "broken_empty.trc").write_bytes(b"")
+        traj = load(paths[1])
+        from mocap.markers import Trajectories
+
+        renamed = Trajectories(tuple(f"X{i}" for i in range(traj.n_markers)), traj.positions, traj.rate)
+        save(renamed, folder / "broken_names.c3d")
+    return paths
+
+
+def test_twenty_clips_three_broken_seventeen_complete(tmp_path):
+    make_clips(tmp_path / "in", 17, broken=True)
+    out = tmp_path / "out"
+    code = main(["batch", str(tmp_path / "in"), "--target", "humanoid_robot", "-o", str(out),
+                 "--steps", ",".join(STEPS), "--jobs", "2", "--quiet"])
+    assert code == 1  # some clips failed
+    summary = json.loads((out / "summary.json").read_text())
+    states = {c["name"]: c for c in summary["clips"]}
+    assert summary["total"] == 20 and summary["done"] == 17 and summary["failed"] == 3
+    assert "truncated" in states["broken_truncated"]["error"] or "block" in states["broken_truncated"]["error"]
+    assert "marker" in states["broken_names"]["error"] and "missing" in states["broken_names"]["error"]
+    assert states["broken_empty"]["error"]
+    for name, c in states.items():
+        if not name.startswith("broken"):
+            assert c["state"] == "done"
+            motion = load(out / name / "retargeted.bvh", units="cm")
+            assert motion.n_frames == load(tmp_path / "in" / f"{name}.c3d").n_frames
+    assert (out / "summary.csv").read_text().count("\n") == 21
+    assert "<table>" in (out / "index.html").read_text()
+    assert not list(out.rglob(".tmp-*"))
+
+
+def test_kill_and_resume(tmp_path):
+    make_clips(tmp_path / "in", 6, seconds=1.5)
+    out = tmp_path / "out"
+    cmd = [sys.executable, "-m", "retarget", "batch", str(tmp_path / "in"), "--target", "humanoid_robot",
+           "-o", str(out), "--steps", ",".join(STEPS), "--jobs", "1", "--quiet"]
+    proc = subprocess.Popen(cmd, start_new_session=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline:
+        if len(list(out.glob("*/status.json"))) >= 2:
+            break
+        time.sleep(0.05)
+    os.killpg(proc.pid, signal.SIGKILL)
+    proc.wait()
+    finished = {p.parent.name: p.stat().st_mtime_ns for p in out.glob("*/status.json")}
+    assert 2 <= len(finished) < 6, "the kill should land halfway"
+    subprocess.run(cmd, check=False, timeout=600)
+    jobs = discover_clips([str(tmp_path / "in")], out, target="humanoid_robot", steps=STEPS,
+                          options={"tolerance_mm": 10.0, "size": "640x360", "rig": "human", "markerset": None})
+    assert all(is_complete(j, clip_hash(j)) for j in jobs)
+    for name, mtime in finished.items():  # finished before the kill: not redone
+        assert (out / name / "status.json").stat().st_mtime_ns == mtime
+    assert not list(out.rglob(".tmp-*"))
+    for j in jobs:
+        load(Path(j.out_dir) / "retargeted.bvh", units="cm")  # every output valid
+
+
+def test_dask_cluster_gives_the_same_outputs_as_the_process_pool(tmp_path):
+    distributed = pytest.importorskip("distributed")
+    make_clips(tmp_path / "in", 3)
+    jobs_local = discover_clips([str(tmp_path / "in")], tmp_path / "local", target="game", steps=STEPS)
+    jobs_dask = discover_clips([str(tmp_path / "in")], tmp_path / "dask", target="game", steps=STEPS)
+    local = run_batch(jobs_local, tmp_path / "local", n_workers=2)
+    with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True,
+                                  dashboard_address=None) as cluster:
+        remote = run_batch(jobs_dask, tmp_path / "dask", scheduler=cluster.scheduler_address)
+    assert local.exit_code == remote.exit_code == 0
+    for a, b in zip(jobs_local, jobs_dask):
+        for name in ("fit.bvh", "retargeted.bvh", "keys.glb"):
+            assert (Path(a.out_dir) / name).read_bytes() == (Path(b.out_dir) / name).read_bytes(), name
+
+
+def test_manifest_and_unknown_step_errors(tmp_path):
+    make_clips(tmp_path / "in", 1)
+    manifest = tmp_path / "m.toml"
+    manifest.write_text('[[clip]]\ncapture = "in/clip00.c3d"\nname = "first"\ntarget = "humanoid_robot"\n')
+    jobs = discover_clips([str(manifest)], tmp_path / "out")
+    assert [j.name for j in jobs] == ["first"] and jobs[0].target == "humanoid_robot"
+    assert main(["batch", str(manifest), "-o", str(tmp_path / "o"), "--steps", "fit,dance"]) == 2
+    assert main(["batch", str(tmp_path / "nothing*.c3d"), "-o", str(tmp_path / "o")]) == 2
