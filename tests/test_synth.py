@@ -48,7 +48,7 @@ def test_truth_keys_document_every_field():
 def test_readme_section_documents_every_truth_key():
     from pathlib import Path
 
-    text = (Path(synth.__file__).parent / "README_SECTION.md").read_text()
+    text = (Path(synth.__file__).parents[2] / "docs" / "synth.md").read_text()
     missing = [k for k in TRUTH_KEYS if f"`{k}`" not in text]
     assert not missing, missing
 

@@ -4,7 +4,7 @@
 an optical one — a subject drawn from the ``human`` rig (scaled segments, misplaced markers), one of
 the procedural motions (:data:`MOTION_NAMES`), soft tissue, noise, gaps, label swaps, spikes, or a
 full virtual studio with cameras, occlusion and triangulation — and tells exactly what it did
-(:class:`Truth`, saved as ``.npz``). See ``README_SECTION.md`` in this package.
+(:class:`Truth`, saved as ``.npz``). See ``docs/synth.md``.
 """
 
 from mocap.synth.capture import draw_subject_rig, make_motion, make_subject, synthesize
