@@ -25,7 +25,14 @@ import numpy as np
 
 from mocap.skeleton import Skeleton
 
-__all__ = ["PointIK", "IKFrameResult", "symbolic_point_positions"]
+__all__ = [
+    "IKFrameResult",
+    "PointIK",
+    "correction_weights",
+    "smoothing_weight",
+    "solve_frames",
+    "symbolic_point_positions",
+]
 
 
 class IKFrameResult(NamedTuple):
@@ -164,3 +171,42 @@ class PointIK:
             stats.get("return_status") in ("Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
             and feasible)
         return IKFrameResult(q, ok, int(stats.get("iter_count", 0)), True)
+
+
+def correction_weights(skeleton: Skeleton, size: float) -> np.ndarray:
+    """``w_ref (D,)`` for :class:`PointIK`: 1 per rad² for joints, 10 for the root's rotations, and
+    ``100 / size²`` per m² for translations (a correction of 10 % of ``size`` costs like 1 rad)."""
+    w = np.ones(skeleton.n_dofs)
+    root_joints = skeleton.dof_joint == skeleton.roots[0]
+    w[root_joints & skeleton.dof_is_rotation] = 10.0
+    w[~skeleton.dof_is_rotation] = 100.0 / max(size, 1e-3) ** 2
+    return w
+
+
+def smoothing_weight(rate: float, time_constant: float) -> float:
+    """``w_smooth`` that makes an unheld correction fade as ``exp(-t / time_constant)``: with nothing
+    else acting, the correction is multiplied by ``w / (1 + w) = exp(-1 / (rate · time_constant))``
+    each frame."""
+    r = float(np.exp(-1.0 / max(rate * time_constant, 1e-9)))
+    return r / max(1.0 - r, 1e-9)
+
+
+def solve_frames(ik: PointIK, q_ref: np.ndarray, *, targets: np.ndarray, w_target: np.ndarray,
+                 z_lower: np.ndarray, z_upper: np.ndarray) -> tuple[np.ndarray, dict]:
+    """Solve every frame in order, each correction smoothed toward the previous frame's.
+
+    q_ref : (F, D); targets : (F, P, 3); w_target, z_lower, z_upper : (F, P). Returns ``q (F, D)`` and
+    ``{"frames_solved", "failures", "mean_iterations"}``.
+    """
+    out = np.array(q_ref, float)
+    delta = np.zeros(ik.free.size)
+    solved = failures = iters = 0
+    for f in range(out.shape[0]):
+        r = ik.solve(q_ref[f], targets=targets[f], w_target=w_target[f], z_lower=z_lower[f],
+                     z_upper=z_upper[f], delta_prev=delta)
+        out[f] = r.q
+        delta = r.q[ik.free] - q_ref[f, ik.free]
+        solved += r.solved
+        failures += r.solved and not r.success
+        iters += r.iterations
+    return out, {"frames_solved": solved, "failures": failures, "mean_iterations": iters / max(solved, 1)}

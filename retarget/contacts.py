@@ -3,17 +3,19 @@
 **Contact points** (:func:`foot_points`) are points on the soles, per side: the ``heel``, the ``ball``
 and the ``toe`` tip. A rig's sites are used where they exist (``heel_sole_l``, ``l_toe_sole``,
 ``Left_toe_tip`` …); otherwise the ankle joint gives the heel and the toe joint (or the ankle's end
-site) the ball, each *dropped* onto the sole plane of the rest pose, and the toe's end site gives the
-tip. Every point is moved onto that plane, so all of them touch the floor when the foot stands flat.
-The sole plane is the floor (z = 0) when the rest pose stands on it — its lowest foot joint a little
-above z = 0, as in the built-in rigs — and otherwise the height of the lowest foot joint (a BVH
-skeleton drawn around its root).
+site) the ball, and the toe's end site gives the tip. Every point is then *dropped* onto the sole
+plane of a standing pose, so that all of them touch the floor when the foot stands flat. The sole
+plane is the floor (z = 0) when the rest pose stands on it — its lowest foot joint a little above
+z = 0, as in the built-in rigs — and otherwise the height of the lowest foot joint (a BVH skeleton
+drawn around its root). Without a standing pose to find the soles in (``drop=False``) the joint
+centres are used as they are (``on_sole=False``) and their contact heights come from the data
+(:mod:`retarget.contact_transfer`).
 
 **Detection** (:func:`detect_contacts`) uses height above the floor and speed, with hysteresis: a point
 *enters* contact when it is lower than ``height`` and slower than ``speed`` (the slower of its
 backward and forward differences), and *leaves* it when it rises above ``height · exit_height_factor``,
-moves faster than ``speed · exit_factor`` or has crept ``max_drift`` from where it landed (a foot
-rolling over a point moves it slowly and close to the floor). Gaps shorter than
+moves faster than ``speed · exit_factor`` or has crept ``max_drift`` from the mean position of its
+phase so far (a foot rolling over a point moves it slowly and close to the floor). Gaps shorter than
 ``min_gap`` are closed and contacts shorter than ``min_duration`` dropped. Thresholds are given for a
 leg 0.85 m long and scaled with the skeleton (``size``), so a figure read in the wrong units still
 gets its contacts. The floor is estimated per point as a low percentile of its height, unless given.
@@ -21,6 +23,7 @@ gets its contacts. The floor is estimated per point as a low percentile of its h
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -28,17 +31,18 @@ import numpy as np
 
 from mocap.errors import SpecificationError
 from mocap.skeleton import Skeleton
+from retarget.rest_alignment import rest_pose
 
 __all__ = [
-    "ContactPoint",
+    "REFERENCE_LEG_LENGTH",
     "ContactOptions",
+    "ContactPoint",
+    "contact_phases",
+    "detect_contacts",
     "foot_points",
     "is_standing",
     "leg_length",
-    "detect_contacts",
     "point_speeds",
-    "contact_phases",
-    "REFERENCE_LEG_LENGTH",
 ]
 
 ROLES = ("heel", "ball", "toe")
@@ -70,7 +74,7 @@ class ContactOptions:
     speed: float = 0.15
     exit_factor: float = 1.5
     exit_height_factor: float = 1.25
-    max_drift: float = 0.02
+    max_drift: float = 0.005
     min_duration: float = 0.05
     min_gap: float = 0.05
     floor_percentile: float = 5.0
@@ -87,8 +91,6 @@ class ContactOptions:
 def leg_length(skeleton: Skeleton, labels: dict, positions: np.ndarray | None = None) -> float:
     """Mean hip→knee→ankle length of the two legs (metres; rest pose unless ``positions (J, 3)``);
     0 without legs."""
-    from retarget.rest_alignment import rest_pose
-
     p = rest_pose(skeleton)[0] if positions is None else positions
     out = []
     for s in "lr":
@@ -147,8 +149,6 @@ def foot_points(skeleton: Skeleton, labels: dict, sites: Sequence = (), *,
     drop : False keeps joint-derived points at the joint centres (no standing pose to find the soles
         in); sites are used as they are
     """
-    from retarget.rest_alignment import rest_pose
-
     pos, rot = rest_pose(skeleton) if pose is None else pose
     foot_joints: dict[str, set[int]] = {}
     for s in "lr":
@@ -166,7 +166,7 @@ def foot_points(skeleton: Skeleton, labels: dict, sites: Sequence = (), *,
         on_floor = pose is None
     sole = _sole_height(skeleton, labels, pos, rot, found, foot_joints, on_floor)
     out: list[ContactPoint] = []
-    for side, joints in foot_joints.items():
+    for side in foot_joints:
         ankle = skeleton.joint_index(labels[f"ankle_{side}"])
         toe = skeleton.joint_index(labels[f"toe_{side}"]) if f"toe_{side}" in labels else None
         tip = None
@@ -260,19 +260,23 @@ def detect_contacts(positions: np.ndarray, rate: float, *, options: ContactOptio
     stay = (h < h_off) & (v < v_off)
     out = np.zeros((F, P), bool)
     state = enter[0].copy()
-    start = x[0, :, :2].copy()
+    total = np.where(state[:, None], x[0, :, :2], 0.0)  # running sum and count of the phase's (x, y)
+    count = state.astype(float)
     out[0] = state
     for f in range(1, F):
-        # a point that keeps creeping (a foot rolling over it) leaves contact after ``max_drift``
-        moved = np.linalg.norm(x[f, :, :2] - start, axis=1) > drift
+        # a point that keeps creeping (a foot rolling over it) leaves contact once it is ``max_drift``
+        # from the mean of its phase so far (noise alone rarely gets that far from a mean)
+        mean = total / np.maximum(count, 1.0)[:, None]
+        moved = np.linalg.norm(x[f, :, :2] - mean, axis=1) > drift
         new = np.where(state, stay[f] & ~moved, enter[f])
-        start = np.where((new & ~state)[:, None], x[f, :, :2], start)
+        total = np.where(new[:, None], np.where(state[:, None] & new[:, None], total, 0.0) + x[f, :, :2], 0.0)
+        count = np.where(new, np.where(state & new, count, 0.0) + 1.0, 0.0)
         state = new
         out[f] = state
-    gap, dur = int(round(options.min_gap * rate)), int(round(options.min_duration * rate))
+    gap, dur = round(options.min_gap * rate), round(options.min_duration * rate)
     for p in range(P):
         phases = contact_phases(out[:, p])
-        for (a0, b0), (a1, _) in zip(phases[:-1], phases[1:]):
+        for (_, b0), (a1, _) in itertools.pairwise(phases):
             if a1 - b0 <= gap:
                 out[b0:a1, p] = True
         for a, b in contact_phases(out[:, p]):

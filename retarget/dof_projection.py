@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from mocap.rotations import matrix_from_axis_angle
 
-__all__ = ["rotation_from_dofs", "project_rotations", "unwrap_within_limits"]
+__all__ = ["project_rotations", "rotation_from_dofs", "unwrap_within_limits"]
 
 _TWO_PI = 2.0 * np.pi
 
@@ -166,7 +166,7 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
     """Index ``(F,)`` of the candidate per frame: among the equally good ones (``ok (S, F)``) the
     smallest rotation at the first frame, then the one nearest the previous frame's choice (two
     Euler branches give the same rotation; switching between them would flip angles by π)."""
-    S, F, _ = C.shape
+    F = C.shape[1]
     choice = np.argmax(ok, axis=0)
     ties = ok.sum(axis=0) > 1
     if preferred is not None:
@@ -216,7 +216,7 @@ def _with_jacobian(axes: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndar
 def _bounded_step(q: np.ndarray, J: np.ndarray, err: np.ndarray, lower: np.ndarray,
                   upper: np.ndarray) -> np.ndarray:
     """One Gauss-Newton step ``min ‖J δ + err‖²`` with the bounds as an active set (one pass)."""
-    F, _, D = J.shape
+    D = J.shape[2]
     H = np.einsum("fai,faj->fij", J, J) + 1e-9 * np.eye(D)
     g = -np.einsum("fai,fa->fi", J, err)
     delta = np.linalg.solve(H, g[..., None])[..., 0]

@@ -11,7 +11,8 @@ and scaled so that the source's arm reach becomes ``workspace_margin`` of the ar
 The *centre* is the pivot of the first DOF that moves the tool sideways (the shoulder of a
 yaw-pitch-pitch arm, not the base yaw, whose axis points at the tool). Each frame is one
 :class:`~retarget.contact_ik.PointIK` solve with the joint limits as hard bounds, damped toward
-the previous frame's pose; the first frame tries a few elbow-bent starts and keeps the best.
+the previous frame's pose; the first frame — and any frame where that start leaves the tool more
+than 0.1 mm off (stuck against a limit) — tries a few elbow-bent starts and keeps the best.
 """
 
 from __future__ import annotations
@@ -27,7 +28,7 @@ from retarget.contact_ik import PointIK
 from retarget.mapping import JointMapping
 from retarget.rest_alignment import rest_pose, rotation_between
 
-__all__ = ["track_end_effector", "arm_workspace", "hand_targets"]
+__all__ = ["arm_workspace", "hand_targets", "track_end_effector"]
 
 
 def arm_workspace(skeleton: Skeleton, joint: int, offset: np.ndarray) -> tuple[np.ndarray, float]:
@@ -98,7 +99,13 @@ def track_end_effector(motion: Motion, target: Skeleton, sites: tuple, mapping: 
     prev = _first_pose(target, ik, goals[0])
     for f in range(F):
         r = ik.solve(prev, targets=goals[f][None], w_target=np.array([1e6]), z_lower=-inf, z_upper=inf)
-        q[f] = prev = r.q
+        qf = r.q
+        if np.linalg.norm(ik.positions(qf)[0] - goals[f]) > 1e-4:
+            # stuck against a limit on the way from the previous pose: start afresh, keep the better
+            alt = _first_pose(target, ik, goals[f])
+            if np.linalg.norm(ik.positions(alt)[0] - goals[f]) < np.linalg.norm(ik.positions(qf)[0] - goals[f]) - 1e-6:
+                qf = alt
+        q[f] = prev = qf
     out = Motion(target, q, motion.rate, {"source": motion.skeleton.name})
     tool = attached_point_positions(forward_kinematics(target, q), [joint], [offset])[:, 0]
     err = mm.end_effector_error(tool, goals)

@@ -52,13 +52,13 @@ __all__ = [
     "LABELS",
     "SIDED_LABELS",
     "JointMapping",
-    "split_side",
-    "label_joints",
     "auto_mapping",
+    "label_joints",
     "load_mapping_file",
+    "lowest_common_ancestor",
     "mapping_from_dict",
     "resolve_mapping",
-    "lowest_common_ancestor",
+    "split_side",
 ]
 
 #: Labels of joints on the body's midline, root to head.

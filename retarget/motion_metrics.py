@@ -12,10 +12,10 @@ from scipy.spatial.transform import Rotation
 from retarget.contacts import contact_phases
 
 __all__ = [
-    "foot_skating",
-    "floor_penetration",
-    "jitter",
     "end_effector_error",
+    "floor_penetration",
+    "foot_skating",
+    "jitter",
     "rotation_difference",
     "summary",
 ]

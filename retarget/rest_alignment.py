@@ -37,14 +37,15 @@ from mocap.skeleton import Skeleton
 from retarget.mapping import JointMapping
 
 __all__ = [
-    "RestAlignment",
     "ChainJoint",
-    "rest_pose",
-    "positions_from_orientations",
+    "RestAlignment",
     "align_rest_poses",
     "chain_joints",
     "interpolate_chain_rotations",
+    "positions_from_orientations",
+    "rest_pose",
     "rotation_between",
+    "standing_frame",
 ]
 
 
@@ -281,3 +282,21 @@ def interpolate_chain_rotations(G: np.ndarray, chain: ChainJoint) -> np.ndarray:
     Rb = Rotation.from_matrix(G[:, owners[i + 1]])
     delta = (Ra.inv() * Rb).as_rotvec()
     return (Ra * Rotation.from_rotvec(w * delta)).as_matrix()
+
+
+def standing_frame(skeleton: Skeleton, labels: dict, world_T: np.ndarray | None) -> tuple | None:
+    """``(positions (J, 3), rotations (J, 3, 3))`` of the motion's most upright standing frame, or
+    None when the rest pose stands (it is used then) or no frame does."""
+    from retarget.contacts import is_standing
+
+    if is_standing(skeleton, labels, rest_pose(skeleton)[0]) or world_T is None:
+        return None
+    if not all(k in labels for k in ("hip_l", "hip_r", "ankle_l", "ankle_r")):
+        return None
+    P = world_T[..., :3, 3]
+    legs = sum(P[:, skeleton.joint_index(labels[f"hip_{s}"]), 2] - P[:, skeleton.joint_index(labels[f"ankle_{s}"]), 2]
+               for s in "lr")
+    for f in np.argsort(-legs)[:50]:
+        if is_standing(skeleton, labels, P[f]):
+            return P[f].copy(), world_T[f, :, :3, :3].copy()
+    return None

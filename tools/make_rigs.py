@@ -205,14 +205,15 @@ def game():
     def dofs(name):
         if name.endswith("_End"):
             return []
-        lim = {"Leg": (-5, 160), "ForeArm": (-5, 160)}
+        # Hinge-like X limits in this rig's bone frames (a positive X turn swings the limb forward):
+        # knees bend backward (negative), hips and elbows flex forward (positive).
+        lim = {"Leg": (-160, 5), "UpLeg": (-45, 130), "ForeArm": (-5, 160)}
+        part = name.removeprefix("Left").removeprefix("Right")
         out = []
         for ax in "ZXY":
             lo, hi = -180, 180
-            if ax == "X":
-                for key, (a, b) in lim.items():
-                    if name.endswith(key):
-                        lo, hi = a, b
+            if ax == "X" and part in lim:
+                lo, hi = lim[part]
             out.append(rot(f"{name}_{ax}rotation", {"X": X, "Y": Y, "Z": Z}[ax], lo, hi))
         return out
 

@@ -1,0 +1,162 @@
+"""Retargeting figures: feet, limits, checks, robot arm and real BVH files.
+
+Synthetic walk, run and jump (``mocap.synth``, the ``human`` rig) go to ``game`` (as shipped and with
+its knee limits corrected), ``humanoid_robot`` and ``robot_arm``; the identity, scale and rest-pose
+checks run on the walk; every BVH in ``tests/data/real/bvh`` serves as a source and as a target.
+Prints tables and, as the last line, JSON with the figures.
+
+Usage: python bench/transfer.py [--seconds 4] [--rate 60] [--frames 240]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+from importlib import resources
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from mocap.io import bvh, load
+from mocap.kinematics import forward_kinematics
+from mocap.motion import Motion
+from mocap.rigs import load_rig, rig_from_dict
+from mocap.synth import MotionSpec, make_motion
+from retarget.transfer import TransferOptions, transfer
+
+REAL = Path(__file__).resolve().parent.parent / "tests" / "data" / "real" / "bvh"
+UNITS = {"cmu_12_01_walk_cgspeed.bvh": 0.05644}
+
+
+def game_fixed():
+    """``game`` with LeftLeg/RightLeg_Xrotation limits [-160, 5] (they ship as [-5, 160], the wrong sign)
+    and hip extension to 45°."""
+    d = json.loads(resources.files("mocap.rigs").joinpath("game.json").read_text())
+    for j in d["joints"]:
+        for dof in j.get("dofs", []):
+            if dof["name"] in ("LeftLeg_Xrotation", "RightLeg_Xrotation"):
+                dof["limits_deg"] = [-160, 5]
+            if dof["name"] in ("LeftUpLeg_Xrotation", "RightUpLeg_Xrotation"):
+                dof["limits_deg"] = [-45, 160]
+    return rig_from_dict(d, source="game_fixed")
+
+
+def directions(sk, q, names):
+    P = forward_kinematics(sk, q)[..., :3, 3]
+    out = []
+    for n in names:
+        j = sk.joint_index(n)
+        d = P[:, sk.children(j)[0]] - P[:, j]
+        out.append(d / np.linalg.norm(d, axis=-1, keepdims=True))
+    return np.stack(out, axis=1)
+
+
+def max_angle_deg(a, b):
+    return float(np.degrees(np.arccos(np.clip(np.sum(a * b, axis=-1), -1, 1))).max())
+
+
+def feet_row(label, rep, seconds):
+    return {"case": label, "skating_mm": rep["foot_skating_mm"], "skating_max_mm": rep["foot_skating_max_mm"],
+            "naive_mm": rep["foot_skating_naive_mm"], "penetration_mm": rep["floor_penetration_mm"],
+            "naive_penetration_mm": rep["floor_penetration_naive_mm"], "violations": rep["limit_violations"],
+            "phases": rep["contact_phases"], "jitter": rep["jitter"], "jitter_naive": rep["jitter_naive"],
+            "angle_deg": rep["joint_angle_difference_deg"]["mean"], "seconds": seconds}
+
+
+def real_motion(name, frames, rate):
+    m = load(REAL / name, **({"units": UNITS[name]} if name in UNITS else {}))
+    step = max(1, round(m.rate / rate))
+    return Motion(m.skeleton, m.q[: frames * step : step], m.rate / step, dict(m.meta))
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--seconds", type=float, default=4.0)
+    ap.add_argument("--rate", type=float, default=60.0)
+    ap.add_argument("--frames", type=int, default=240, help="frames of each real BVH")
+    args = ap.parse_args()
+    human = load_rig("human")
+    motions = {n: make_motion(MotionSpec(n, seconds=args.seconds, rate=args.rate), rng=0, subject=human)
+               for n in ("walk", "run", "jump")}
+    targets = {"game": load_rig("game"), "game_fixed": game_fixed(), "humanoid_robot": load_rig("humanoid_robot")}
+    out: dict = {"feet": [], "checks": {}, "robot_arm": [], "real_source": [], "real_target": []}
+
+    print(f"{'case':28s} {'skate mm':>9s} {'max':>6s} {'naive':>8s} {'pen mm':>7s} {'viol':>4s} "
+          f"{'jitter':>7s} {'naive':>7s} {'s':>5s}")
+    for mname, m in motions.items():
+        for tname, rig in targets.items():
+            t0 = time.perf_counter()
+            rep = transfer(m, rig).report
+            row = feet_row(f"{mname} -> {tname}", rep, time.perf_counter() - t0)
+            out["feet"].append(row)
+            print(f"{row['case']:28s} {row['skating_mm']:9.2f} {row['skating_max_mm']:6.2f} {row['naive_mm']:8.2f} "
+                  f"{row['penetration_mm']:7.2f} {row['violations']:4d} {row['jitter']:7.1f} "
+                  f"{row['jitter_naive']:7.1f} {row['seconds']:5.1f}")
+
+    walk = motions["walk"]
+    truth = dict(zip(walk.meta["contact_sites"], np.asarray(walk.meta["site_contacts"]).T))
+    rot = walk.skeleton.dof_is_rotation
+    checks = out["checks"]
+    checks["identity_rotation_copy_rad"] = float(np.abs(
+        transfer(walk, walk.skeleton, options=TransferOptions(contacts=False)).motion.q - walk.q).max())
+    checks["identity_truth_contacts_rad"] = float(np.abs(
+        transfer(walk, human, source_contacts=truth).motion.q - walk.q).max())
+    det = transfer(walk, human).motion.q - walk.q
+    checks["identity_detected_contacts_rad_max"] = float(np.abs(det).max())
+    checks["identity_detected_contacts_rad_mean"] = float(np.abs(det[:, rot]).mean())
+    for f in (0.5, 2.0):
+        r = transfer(walk, walk.skeleton.scaled(f), source_contacts=truth).motion.q
+        checks[f"scale_{f:g}_angles_rad"] = float(np.abs(r[:, rot] - walk.q[:, rot]).max())
+        checks[f"scale_{f:g}_root_m"] = float(np.abs(r[:, ~rot] - f * walk.q[:, ~rot]).max())
+    d = json.loads(resources.files("mocap.rigs").joinpath("human.json").read_text())
+    for j in d["joints"]:
+        if j["name"] in ("shoulder_l", "shoulder_r"):
+            j["rest_rotation"] = Rotation.from_euler("x", (-45 if j["name"][-1] == "l" else 45),
+                                                     degrees=True).as_matrix().tolist()
+            for dof in j["dofs"]:
+                dof.pop("limits_deg", None)
+    apose = rig_from_dict(d, source="apose")
+    d2 = json.loads(resources.files("mocap.rigs").joinpath("human.json").read_text())
+    d2["joints"][0]["rest_rotation"] = Rotation.from_euler("z", 90, degrees=True).as_matrix().tolist()
+    facing = rig_from_dict(d2, source="facing_y")
+    as_bvh = bvh.parse(bvh.to_text(walk).encode(), source="human.bvh").skeleton
+    names = [n for n in walk.skeleton.joint_names if walk.skeleton.children(walk.skeleton.joint_index(n))]
+    ref = directions(walk.skeleton, walk.q, names)
+    for label, tgt in (("apose", apose), ("facing_y", facing), ("bvh_axes_yup_cm", as_bvh)):
+        r = transfer(walk, tgt, options=TransferOptions(contacts=False)).motion
+        checks[f"rest_{label}_bone_direction_deg"] = max_angle_deg(ref, directions(r.skeleton, r.q, names))
+    print("\nchecks:", json.dumps(checks, indent=1))
+
+    for mname, m in motions.items():
+        rep = transfer(m, "robot_arm").report
+        row = {"motion": mname, "median_mm": rep["end_effector_error_median_mm"],
+               "max_mm": rep["end_effector_error_max_mm"], "reachable": rep["reachable_frames"],
+               "frames": rep["frames"], "violations": rep["limit_violations"]}
+        out["robot_arm"].append(row)
+        print(f"robot_arm {mname:5s}: hand tracking median {row['median_mm']:.4f} mm, max {row['max_mm']:.4f} mm, "
+              f"{row['reachable']}/{row['frames']} frames reachable, {row['violations']} violations")
+
+    if REAL.is_dir():
+        print(f"\n{'real BVH':42s} {'skate mm':>9s} {'naive':>8s} {'pen':>5s} {'viol':>4s} {'phases':>6s} {'map':>4s}")
+        for f in sorted(REAL.glob("*.bvh")):
+            m = real_motion(f.name, args.frames, args.rate)
+            for tname in ("humanoid_robot", "game_fixed"):
+                rep = transfer(m, targets[tname]).report
+                row = {"file": f.name, "target": tname, **feet_row("", rep, 0.0), "mapped": len(rep["mapping"]),
+                       "auto": set(rep["mapping_origin"].values()) == {"auto"}}
+                out["real_source"].append(row)
+                print(f"{f.stem[:26] + ' -> ' + tname:42s} {row['skating_mm']:9.2f} {row['naive_mm']:8.2f} "
+                      f"{row['penetration_mm']:5.2f} {row['violations']:4d} {row['phases']:6d} {row['mapped']:4d}")
+            rep = transfer(walk, m).report
+            row = {"file": f.name, **feet_row("", rep, 0.0), "mapped": len(rep["mapping"]),
+                   "auto": set(rep["mapping_origin"].values()) == {"auto"}}
+            out["real_target"].append(row)
+            print(f"{'walk -> ' + f.stem[:30]:42s} {row['skating_mm']:9.2f} {row['naive_mm']:8.2f} "
+                  f"{row['penetration_mm']:5.2f} {row['violations']:4d} {row['phases']:6d} {row['mapped']:4d}")
+    print(json.dumps(out))
+
+
+if __name__ == "__main__":
+    main()

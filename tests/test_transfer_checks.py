@@ -1,0 +1,267 @@
+"""Properties of the transfer: identity, uniform scale, rest pose and up axis, DOF projection,
+contact detection and the motion metrics."""
+
+from __future__ import annotations
+
+import json
+from importlib import resources
+
+import numpy as np
+import pytest
+from scipy.spatial.transform import Rotation
+from test_transfer_support import (
+    REAL_BVH,
+    angle_deg,
+    bone_directions,
+    real_bvh,
+    synth_motion,
+    wrapped,
+)
+
+from mocap.rigs import load_rig, rig_from_dict
+from mocap.units import ZUP_FROM_YUP
+from retarget import motion_metrics as mm
+from retarget.contacts import ContactOptions, contact_phases, detect_contacts
+from retarget.dof_projection import (
+    project_rotations,
+    rotation_from_dofs,
+    unwrap_within_limits,
+)
+from retarget.transfer import TransferOptions, transfer
+
+ROTATION_ONLY = TransferOptions(contacts=False)
+
+
+@pytest.fixture(scope="module")
+def walk():
+    return synth_motion("walk", seconds=1.6, rate=50.0)
+
+
+# --- identity and scale ------------------------------------------------------------------------
+def test_identity_rotation_copy_is_exact(walk):
+    m, _ = walk
+    r = transfer(m, m.skeleton, options=ROTATION_ONLY)
+    assert np.abs(r.motion.q - m.q).max() < 1e-6
+
+
+def test_identity_with_contacts_is_exact(walk):
+    """Feet the source plants exactly stay where they are: the contact IK has nothing to do."""
+    m, truth = walk
+    r = transfer(m, load_rig("human"), source_contacts=truth)
+    assert np.abs(r.motion.q - m.q).max() < 1e-6
+    assert r.report["foot_skating_mm"] < 1e-3 and r.report["limit_violations"] == 0
+
+
+@pytest.mark.parametrize("factor", [0.5, 2.0])
+def test_uniformly_scaled_copy_keeps_angles_and_scales_the_root(walk, factor):
+    m, truth = walk
+    r = transfer(m, m.skeleton.scaled(factor), source_contacts=truth)
+    rot = m.skeleton.dof_is_rotation
+    assert r.report["root_scale"] == pytest.approx(factor)
+    assert np.abs(r.motion.q[:, rot] - m.q[:, rot]).max() < 1e-6
+    assert np.abs(r.motion.q[:, ~rot] - factor * m.q[:, ~rot]).max() < 1e-6 * factor
+
+
+@pytest.mark.skipif(not REAL_BVH, reason="tests/data/real/bvh not present")
+@pytest.mark.parametrize("name", ["cmu_131_01_3dsmax_scaled_m.bvh", "animdrawings_rokoko_jesse_dance.bvh"])
+def test_bvh_identity_and_scale(name):
+    """Euler channels without limits: the same rotations come back (angles equal modulo 2π)."""
+    if name not in REAL_BVH:
+        pytest.skip(f"{name} not present")
+    m = real_bvh(name, frames=60)
+    rot = m.skeleton.dof_is_rotation
+    opts = TransferOptions(contacts=False, floor_offset=False)
+    for factor in (1.0, 0.5):
+        r = transfer(m, m.skeleton.scaled(factor) if factor != 1.0 else m.skeleton, options=opts)
+        assert np.abs(wrapped(r.motion.q[:, rot] - m.q[:, rot])).max() < 1e-6
+        assert np.abs(r.motion.q[:, ~rot] - factor * m.q[:, ~rot]).max() < 1e-6
+
+
+# --- rest pose, up axis, facing --------------------------------------------------------------
+def _human_dict() -> dict:
+    return json.loads(resources.files("mocap.rigs").joinpath("human.json").read_text())
+
+
+def _apose_human():
+    d = _human_dict()
+    for j in d["joints"]:
+        if j["name"] in ("shoulder_l", "shoulder_r"):
+            sign = -1.0 if j["name"].endswith("_l") else 1.0
+            j["rest_rotation"] = Rotation.from_euler("x", sign * 45, degrees=True).as_matrix().tolist()
+            for dof in j["dofs"]:
+                dof.pop("limits_deg", None)
+    d["name"] = "human_apose"
+    return rig_from_dict(d, source="human_apose")
+
+
+def _yup_human():
+    d = _human_dict()
+    assert d.get("up", "Z") == "Z" and d.get("units", "m") == "m"
+    C = ZUP_FROM_YUP
+    to_file = C.T  # a Z-up vector written in Y-up file coordinates
+
+    def axis(a):
+        from mocap.rigs import _axis
+
+        return (to_file @ _axis(a, "test")).tolist()
+
+    for j in d["joints"]:
+        j["offset"] = (to_file @ np.asarray(j.get("offset", [0, 0, 0]), float)).tolist()
+        if j.get("rest_rotation") is not None:
+            j["rest_rotation"] = (C.T @ np.asarray(j["rest_rotation"]) @ C).tolist()
+        for dof in j.get("dofs", []):
+            dof["axis"] = axis(dof["axis"])
+    for key in ("markers", "sites"):
+        for x in d.get(key, []):
+            x["offset"] = (to_file @ np.asarray(x["offset"], float)).tolist()
+    d["up"], d["name"] = "Y", "human_yup"
+    return rig_from_dict(d, source="human_yup")
+
+
+def _facing_y_human():
+    d = _human_dict()
+    d["joints"][0]["rest_rotation"] = Rotation.from_euler("z", 90, degrees=True).as_matrix().tolist()
+    d["name"] = "human_facing_y"
+    return rig_from_dict(d, source="human_facing_y")
+
+
+def _bvh_human(motion):
+    from mocap.io import bvh
+
+    return bvh.parse(bvh.to_text(motion).encode(), source="human.bvh").skeleton
+
+
+@pytest.mark.parametrize("variant", ["apose", "yup", "facing_y", "bvh"])
+def test_rest_pose_and_axes_do_not_change_world_bone_directions(walk, variant):
+    m, _ = walk
+    target = {"apose": lambda: _apose_human(), "yup": lambda: _yup_human(), "facing_y": lambda: _facing_y_human(),
+              "bvh": lambda: _bvh_human(m)}[variant]()
+    r = transfer(m, target, options=ROTATION_ONLY)
+    joints = [n for n in m.skeleton.joint_names if m.skeleton.children(m.skeleton.joint_index(n))]
+    d_src = bone_directions(m.skeleton, m.q, joints)
+    d_tgt = bone_directions(r.motion.skeleton, r.motion.q, joints)
+    assert angle_deg(d_src, d_tgt).max() < 0.5
+    assert r.report["limit_violations"] == 0
+
+
+# --- DOF projection -----------------------------------------------------------------------------
+@pytest.mark.parametrize("axes", [[[0, -1, 0], [1, 0, 0], [0, 0, 1]], [[0, 0, 1], [1, 0, 0], [0, 1, 0]],
+                                  [[1, 0, 0], [0, 0, -1], [0, 1, 0]]])
+def test_three_orthogonal_axes_reproduce_any_rotation(axes):
+    axes = np.array(axes, float)
+    R = Rotation.random(200, random_state=3).as_matrix()
+    inf = np.full(3, np.inf)
+    q = project_rotations(axes, R, -inf, inf)
+    assert np.abs(rotation_from_dofs(axes, q) - R).max() < 1e-9
+
+
+def test_one_dof_projection_is_the_best_angle_within_limits():
+    rng = np.random.default_rng(0)
+    axis = np.array([[0.0, 1.0, 0.0]])
+    R = Rotation.from_rotvec(rng.normal(size=(100, 3))).as_matrix()
+    lo, hi = np.radians([0.0]), np.radians([135.0])
+    q = project_rotations(axis, R, lo, hi)[:, 0]
+    grid = np.linspace(lo[0], hi[0], 2701)
+    Rg = rotation_from_dofs(axis, grid[:, None])
+    best = grid[np.argmax(np.einsum("gab,fab->fg", Rg, R), axis=1)]  # max trace(Rgᵀ R)
+    assert np.all((q >= lo[0]) & (q <= hi[0]))
+    assert np.abs(q - best).max() < 2 * (grid[1] - grid[0])
+
+
+def test_bounded_projection_stays_inside_the_limits_and_near_the_best():
+    axes = np.array([[0, 0, 1.0], [1, 0, 0], [0, -1, 0]])  # the robot hip: yaw, roll, pitch
+    lo, hi = np.radians([-30, -20, -30]), np.radians([30, 35, 110])
+    rng = np.random.default_rng(1)
+    q_true = rng.uniform(lo - 0.3, hi + 0.3, size=(300, 3))
+    R = rotation_from_dofs(axes, q_true)
+    q = project_rotations(axes, R, lo, hi)
+    assert np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12)
+    cost = np.linalg.norm(Rotation.from_matrix(np.einsum("fab,fcb->fac", rotation_from_dofs(axes, q), R)).as_rotvec(), axis=1)
+    clipped = np.clip(q_true, lo, hi)
+    cost_clip = np.linalg.norm(Rotation.from_matrix(
+        np.einsum("fab,fcb->fac", rotation_from_dofs(axes, clipped), R)).as_rotvec(), axis=1)
+    assert np.all(cost <= cost_clip + 1e-9)  # never worse than clipping the true angles
+    inside = np.all((q_true >= lo) & (q_true <= hi), axis=1)
+    assert np.abs(q[inside] - q_true[inside]).max() < 1e-8  # exact where the rotation is reachable
+
+
+def test_projection_keeps_one_euler_branch_over_a_smooth_motion():
+    """An elbow flexing through 90° about the middle axis: no π flips of the other two angles."""
+    axes = np.array([[0, -1.0, 0], [1, 0, 0], [0, 0, 1]])
+    t = np.linspace(0, 1, 200)
+    R = rotation_from_dofs(axes, np.stack([0.05 * np.sin(6 * t), np.radians(60 + 60 * t), 0.05 * t], axis=1))
+    inf = np.full(3, np.inf)
+    q = project_rotations(axes, R, -inf, inf)
+    assert np.abs(np.diff(q, axis=0)).max() < 0.05
+
+
+def test_unwrap_within_limits():
+    q = np.array([[3.0], [-3.1], [-3.0]])
+    u = unwrap_within_limits(q, np.array([-2 * np.pi]), np.array([2 * np.pi]))
+    assert np.allclose(u[:, 0], [3.0, -3.1 + 2 * np.pi, -3.0 + 2 * np.pi])
+    kept = unwrap_within_limits(q, np.array([-np.pi]), np.array([np.pi]))
+    assert np.allclose(kept, q)
+
+
+# --- contacts ----------------------------------------------------------------------------------
+def test_contact_detection_finds_the_synthetic_truth(walk):
+    m, truth = walk
+    r = transfer(m, m.skeleton, options=ROTATION_ONLY)  # contact points of the human rig
+    from mocap.kinematics import attached_point_positions, forward_kinematics
+
+    pts = [p for p in _points(m.skeleton)]
+    x = attached_point_positions(forward_kinematics(m.skeleton, m.q), [p.joint for p in pts], [p.offset for p in pts])
+    det = detect_contacts(x, m.rate)
+    tru = np.stack([truth[p.name] for p in pts], axis=1)
+    recall = (det & tru).sum() / tru.sum()
+    precision = (det & tru).sum() / det.sum()
+    # the truth counts a site only while it is exactly on the floor and still; the detector also
+    # takes the ball creeping up near the floor as the foot rolls onto the toes
+    assert recall > 0.95 and precision > 0.65, (recall, precision)
+    assert r.motion.n_frames == m.n_frames
+
+
+def _points(skeleton):
+    from retarget.contacts import foot_points
+    from retarget.mapping import label_joints
+
+    return foot_points(skeleton, label_joints(skeleton), load_rig("human").sites)
+
+
+def test_detection_hysteresis_min_duration_and_gaps():
+    rate = 100.0
+    z = np.full(100, 0.2)
+    z[10:50] = 0.0
+    z[30] = 0.03        # a one-frame blip above the entry height but below the exit height: stays in
+    z[70:72] = 0.0      # two frames: shorter than min_duration
+    x = np.zeros((100, 1, 3))
+    x[:, 0, 2] = z
+    c = detect_contacts(x, rate, options=ContactOptions(min_duration=0.05), floor=0.0)[:, 0]
+    assert contact_phases(c) == [(10, 50)]
+
+
+def test_detection_thresholds_scale_with_the_figure():
+    x = np.zeros((50, 1, 3))
+    x[:, 0, 2] = 0.04  # 4 cm: too high for a 0.85 m leg, fine for a giant twice as big
+    x[:, 0, 0] = np.linspace(0, 0.001, 50)
+    assert not detect_contacts(x, 50.0, floor=0.0).any()
+    assert detect_contacts(x, 50.0, floor=0.0, size=2.0).all()
+
+
+# --- metrics -------------------------------------------------------------------------------------
+def test_foot_skating_is_the_path_length_in_contact():
+    x = np.zeros((10, 1, 3))
+    x[:, 0, 0] = np.arange(10) * 0.001  # 1 mm per frame
+    c = np.zeros((10, 1), bool)
+    c[2:6, 0] = True  # 4 frames: 3 steps
+    assert mm.foot_skating(x, c) == pytest.approx([0.003])
+
+
+def test_floor_penetration_and_jitter_docstring_maths():
+    x = np.zeros((3, 2, 3))
+    x[1, 0, 2] = -0.004
+    assert mm.floor_penetration(x) == pytest.approx(0.004)
+    rate = 50.0
+    t = np.arange(20)[:, None] / rate
+    assert mm.jitter(t ** 2, rate) == pytest.approx(2.0)  # |q''| = 2 for q = t²
+    assert mm.rotation_difference(np.eye(3), Rotation.from_rotvec([0, 0, 0.3]).as_matrix()) == pytest.approx(0.3)
