@@ -96,7 +96,7 @@ def _upper_body(track: KeyTrack, s: float) -> float:
     b(25.8, **{"wrist_{}_flex": -65 * d, "wrist_{}_dev": -22 * d})
     b(26.4, **{"wrist_{}_flex": 0.0, "wrist_{}_dev": 0.0, "clavicle_{}_elev": 0.0, "clavicle_{}_prot": 0.0})
     b(27.0, **{"clavicle_{}_elev": 27 * d, "clavicle_{}_prot": 22 * d})      # shrug forward
-    b(27.6, **{"clavicle_{}_elev": -8 * d, "clavicle_{}_prot": -18 * d})     # down and back
+    b(27.6, **{"clavicle_{}_elev": -20 * d, "clavicle_{}_prot": -18 * d})    # down and back
     b(28.2, **{"clavicle_{}_elev": 0.0, "clavicle_{}_prot": 0.0})
     b(29.0, **{"shoulder_{}_abd": ARMS_DOWN["shoulder_{}_abd"], "shoulder_{}_flex": ARMS_DOWN["shoulder_{}_flex"],
                "elbow_{}_flex": ARMS_DOWN["elbow_{}_flex"]})
