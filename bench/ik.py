@@ -1,19 +1,22 @@
 """Benchmark of marker IK on the ``human`` rig (51 DOFs, 41 markers): every solver variant.
 
-The capture is synthetic, with ground truth: a walk (or ``--kind run``) of ``--frames`` frames at
-120 Hz, σ = 2 mm Gaussian noise per coordinate and 5 % of the samples missing in gaps of 5–40 frames
-(``--clean`` for neither). Each variant fits the same capture; the table gives frames per second (wall
+The capture is synthetic, with ground truth: ``mocap.synth``'s walk (or ``--kind run``) of the
+``human`` rig, ``--frames`` frames at 120 Hz, σ = 2 mm Gaussian noise per coordinate and 5 % of the
+samples missing in gaps (``--clean`` for neither; ``--source own`` for the simpler generator of the
+IK tests, ``tests/test_ik_synthetic.py``). Each variant fits the same capture; the table gives frames per second (wall
 clock, and per second of this process's CPU time — the fair figure when the machine is shared), the
 mean joint-angle error against the truth, the mean joint-centre error, the marker RMS, iterations per
 frame and the failing frames. One-off costs (building the CasADi graph, gcc, IPOPT's set-up) are listed
 separately and not in the frames per second. The LAST LINE is one JSON object.
 
-    python bench/ik.py [--frames 1000] [--kind walk|run] [--clean] [--variants lm,lm-1pass,...] [--seed 0]
+    python bench/ik.py [--frames 1000] [--kind walk|run] [--clean] [--source synth|own]
+                       [--variants lm,lm-1pass,...] [--seed 3]
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
 import json
 import sys
 import time
@@ -47,13 +50,22 @@ VARIANTS = {
 DEFAULT_VARIANTS = "lm,lm-1pass,lm-huber,lm-vm,ipopt,ipopt-warm,ipopt-jit,sqp,dls"
 
 
-def make_capture(frames: int, kind: str, clean: bool, seed: int):
+def make_capture(frames: int, kind: str, clean: bool, seed: int, source: str = "synth"):
     from test_ik_synthetic import capture, gait_q, human
 
     sk, ms = human()
+    noise, gaps = (0.0, 0.0) if clean else (2.0, 0.05)
+    if source == "synth":
+        from mocap.rigs import load_rig
+        from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
+
+        spec = CaptureSpec(motion=MotionSpec(kind, seconds=(frames - 1) / 120.0, rate=120.0), subject=load_rig("human"),
+                           artifacts=ArtifactSpec(noise_mm=noise, gap_fraction=gaps))
+        tr, truth = synthesize(spec, rng=seed)
+        return sk, ms, np.asarray(truth.q), tr
     rng = np.random.default_rng(seed)
     q = gait_q(sk, frames, 120.0, kind=kind, rng=rng)
-    tr = capture(ms, q, 120.0, noise=0.0 if clean else 0.002, gaps=0.0 if clean else 0.05, rng=rng)
+    tr = capture(ms, q, 120.0, noise=noise / 1e3, gaps=gaps, rng=rng)
     return sk, ms, q, tr
 
 
@@ -100,6 +112,7 @@ def run_variant(name: str, sk, ms, q_true, tr) -> dict:
                                              "failing_frames": None, "compiled": False})
     t0 = time.perf_counter()
     ik = MarkerIK(ms, options=IKOptions(**kw))
+    ik.solve(tr.frames(slice(0, 20)))  # warm up (first calls into the library, the second kernel)
     setup = time.perf_counter() - t0
     c0 = time.process_time()
     result = ik.solve(tr)
@@ -107,7 +120,7 @@ def run_variant(name: str, sk, ms, q_true, tr) -> dict:
     return score(sk, ms, q_true, result.q, tr, {
         "frames_per_second": round(result.frames_per_second, 1), "frames_per_cpu_second": round(F / cpu, 1),
         "iterations_per_frame": round(float(result.iterations.mean()), 2), "setup_seconds": round(setup, 2),
-        "failing_frames": int(len(result.failing_frames())), "compiled": bool(result.solver["compiled"]),
+        "failing_frames": len(result.failing_frames()), "compiled": bool(result.solver["compiled"]),
         "status": {str(k): int(v) for k, v in zip(*np.unique(result.status, return_counts=True))}})
 
 
@@ -117,15 +130,21 @@ def main(argv=None) -> int:
     ap.add_argument("--kind", choices=("walk", "run"), default="walk")
     ap.add_argument("--clean", action="store_true", help="no noise and no gaps")
     ap.add_argument("--variants", default=DEFAULT_VARIANTS, help=f"comma-separated, from: {', '.join(VARIANTS)}")
-    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--seed", type=int, default=3)
+    ap.add_argument("--source", choices=("synth", "own"), default="synth",
+                    help="mocap.synth's gait (default) or the IK tests' own generator")
     args = ap.parse_args(argv)
     names = [v.strip() for v in args.variants.split(",") if v.strip()]
     unknown = [n for n in names if n not in VARIANTS]
     if unknown:
         ap.error(f"unknown variant(s) {', '.join(unknown)}; known: {', '.join(VARIANTS)}")
-    sk, ms, q_true, tr = make_capture(args.frames, args.kind, args.clean, args.seed)
+    source = args.source
+    if source == "synth" and importlib.util.find_spec("mocap.synth") is None:
+        source = "own"
+    sk, ms, q_true, tr = make_capture(args.frames, args.kind, args.clean, args.seed, source)
     what = "noise-free" if args.clean else "σ = 2 mm, 5 % gaps"
-    print(f"human rig: {sk.n_dofs} DOFs, {ms.n_markers} markers; {args.kind}, {args.frames} frames @ 120 Hz, {what}")
+    print(f"human rig: {sk.n_dofs} DOFs, {ms.n_markers} markers; {args.kind} ({source}), {args.frames} frames "
+          f"@ 120 Hz, {what}")
     rows = {}
     header = (f"{'variant':<11} {'fps':>7} {'cpu fps':>8} {'it/frame':>8} {'joint err °':>11} {'joint mm':>9} "
               f"{'RMS mm':>7} {'fail':>5} {'setup s':>8}")
@@ -149,7 +168,8 @@ def main(argv=None) -> int:
     for name in names:
         print(f"  {name:<11} {VARIANTS[name][0]}")
     best = rows.get("lm", {})
-    summary = {"rig": "human", "frames": args.frames, "kind": args.kind, "noise_mm": 0.0 if args.clean else 2.0,
+    summary = {"rig": "human", "frames": args.frames, "kind": args.kind, "source": source,
+               "noise_mm": 0.0 if args.clean else 2.0,
                "gaps": 0.0 if args.clean else 0.05,
                "frames_per_second": best.get("frames_per_second"),
                "frames_per_cpu_second": best.get("frames_per_cpu_second"),

@@ -40,7 +40,30 @@ _EXPORTS = {
     "metrics": "retarget.metrics",
 }
 
-__all__ = sorted(_EXPORTS)
+__all__ = [
+    "DLSResult",
+    "FrameSolution",
+    "IKOptions",
+    "IKResult",
+    "MarkerIK",
+    "MarkerMatch",
+    "build_report",
+    "drag_point",
+    "forward_kinematics_sx",
+    "ik_cost_function",
+    "ik_step_function",
+    "load_marker_set",
+    "marker_jacobian_function",
+    "marker_positions_function",
+    "marker_positions_sx",
+    "match_marker_names",
+    "metrics",
+    "plot_report",
+    "rigid_fit",
+    "root_dofs_from_transform",
+    "solve_points",
+    "write_report",
+]
 
 
 def __getattr__(name: str) -> Any:

@@ -26,7 +26,7 @@ import numpy as np
 from mocap.kinematics import point_jacobian
 from mocap.skeleton import Skeleton
 
-__all__ = ["DLSResult", "solve_points", "drag_point", "dls_step", "METHODS"]
+__all__ = ["METHODS", "DLSResult", "dls_step", "drag_point", "solve_points"]
 
 #: ``"dls"`` (damped least squares) or ``"pinv"`` (pseudo-inverse with step length).
 METHODS = ("dls", "pinv")
@@ -61,7 +61,9 @@ def dls_step(J: np.ndarray, dx: np.ndarray, *, damping: float, method: str = "dl
         raise ValueError(f"method must be one of {', '.join(METHODS)}, got {method!r}")
     D = J.shape[-1]
     JtJ = np.einsum("frd,fre->fde", J, J)
-    JtJ[:, np.arange(D), np.arange(D)] += damping**2
+    diag = JtJ[:, np.arange(D), np.arange(D)]
+    # a zero column (a DOF held or not allowed to move) gets a unit pivot: its Δθ is then 0, not NaN
+    JtJ[:, np.arange(D), np.arange(D)] = diag + damping**2 + (diag == 0.0)
     return np.linalg.solve(JtJ, np.einsum("frd,fr->fd", J, dx)[..., None])[..., 0]
 
 

@@ -34,7 +34,7 @@ Methods (``IKOptions.method``):
 ``"sqp"``
     CasADi's ``sqpmethod`` with a Gauss–Newton Hessian (``hess_lag``) and the ``qrqp`` QP solver.
 
-``bench/ik.py`` measures them; the table is in ``retarget/IK_README_SECTION.md``. A :class:`MarkerIK`
+``bench/ik.py`` measures them; the table is in ``docs/ik.md``. A :class:`MarkerIK`
 holds solver state: use one per thread.
 """
 
@@ -45,6 +45,7 @@ import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from types import MappingProxyType
 from typing import NamedTuple
 
 import numpy as np
@@ -53,18 +54,18 @@ from mocap.errors import SpecificationError
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.markers import MarkerSet, Trajectories
 from mocap.motion import Motion
-from retarget import symbolic
+from retarget import metrics, symbolic
 from retarget.ik_init import rigid_fit, root_dofs_from_transform
 
 __all__ = [
+    "METHODS",
+    "STATUS_NAMES",
+    "FrameSolution",
     "IKOptions",
     "IKResult",
     "MarkerIK",
     "MarkerMatch",
-    "FrameSolution",
     "match_marker_names",
-    "METHODS",
-    "STATUS_NAMES",
 ]
 
 #: Solver back ends (see the module docstring).
@@ -81,6 +82,9 @@ _INIT_DAMPING_FACTOR = 1e-3
 #: Initial Marquardt damping μ (relative to diag H): cautious from a cold start, nearly Gauss–Newton
 #: from the previous frame's pose.
 _COLD_MU, _WARM_MU = 1e-1, 1e-5
+
+#: Noise assumed for the automatic damping of a single frame (solve_frame), metres.
+_SINGLE_FRAME_NOISE = 1e-3
 
 #: Frames over which the damping ramps up at both ends of a two-pass fit.
 _EDGE_FRAMES = 10.0
@@ -103,7 +107,17 @@ class IKOptions:
     ----------
     method : ``"lm"``, ``"ipopt"`` or ``"sqp"``
     loss : ``"squared"``, ``"huber"`` or ``"cauchy"``; ``robust_scale`` is the Huber/Cauchy δ (m)
-    damping : λ, in m² per rad² (per m² for translation DOFs); 0 switches the damping off
+    damping : λ in m² per rad² (per m² for translation DOFs), or None (default) for automatic:
+        ``λ = damping_gain · σ̂²`` with σ̂ the capture's noise, estimated from the markers
+        (:func:`retarget.metrics.marker_noise_sigma`), kept within ``[min_damping, max_damping]``.
+        It is the MAP weight of a prior on the frame-to-frame change of each joint (about 3.6° per
+        frame for the default gain 250 rad⁻²): a clean capture is fitted without lag, a noisy one is
+        steadied where its markers say little (σ = 2 mm gives λ = 1e-3). Scaling λ with the frame
+        rate (the prior per second rather than per frame) was tried and measured worse below 120 Hz
+        on ``mocap.synth`` walks (1.30° vs 1.10° at 30 Hz, σ = 2 mm), better only at 240 Hz (0.72° vs
+        0.82°), so it is not done. 0 switches the damping off.
+    damping_gain, min_damping, max_damping : see ``damping``; the floor keeps DOFs that no marker
+        sees where they were
     max_iterations : per frame
     step_tolerance : stop when an accepted step changes no DOF by more than this (rad or m)
     rel_tolerance, abs_tolerance : stop when the cost can fall by less than
@@ -130,7 +144,10 @@ class IKOptions:
     method: str = "lm"
     loss: str = "squared"
     robust_scale: float = 0.01
-    damping: float = 1e-3
+    damping: float | None = None
+    damping_gain: float = 250.0
+    min_damping: float = 1e-7
+    max_damping: float = 1e-2
     max_iterations: int = 50
     step_tolerance: float = 1e-7
     rel_tolerance: float = 1e-5
@@ -153,7 +170,9 @@ class IKOptions:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise SpecificationError(f"IKOptions.{name} must be a positive number, got {v!r}")
-        for name in ("damping", "rel_tolerance", "abs_tolerance"):
+        if self.damping is not None and not (math.isfinite(self.damping) and self.damping >= 0):
+            raise SpecificationError(f"IKOptions.damping must be >= 0 or None (automatic), got {self.damping!r}")
+        for name in ("damping_gain", "min_damping", "max_damping", "rel_tolerance", "abs_tolerance"):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise SpecificationError(f"IKOptions.{name} must be >= 0, got {v!r}")
@@ -165,7 +184,9 @@ class IKOptions:
                 raise SpecificationError(f"IKOptions.{name} must be a positive integer, got {v!r}")
         if self.min_markers < 3:
             raise SpecificationError(f"IKOptions.min_markers must be at least 3, got {self.min_markers}")
-        object.__setattr__(self, "nlp_options", dict(self.nlp_options))
+        if self.min_damping > self.max_damping:
+            raise SpecificationError(f"IKOptions.min_damping {self.min_damping} > max_damping {self.max_damping}")
+        object.__setattr__(self, "nlp_options", MappingProxyType(dict(self.nlp_options)))
 
 
 # --- marker names -----------------------------------------------------------------------------------
@@ -335,10 +356,13 @@ def _lm_functions(marker_set: MarkerSet, options: IKOptions, log) -> symbolic.Co
     key = symbolic.structure_key(marker_set, "lm")
     cache_key = (key, options.compile, options.cache_dir)
     if cache_key not in _FUNCTION_CACHE:
-        fns = [symbolic.ik_step_function(marker_set), symbolic.ik_cost_function(marker_set)]
+        def build() -> list:
+            return [symbolic.ik_step_function(marker_set), symbolic.ik_cost_function(marker_set)]
+
         directory = None if options.cache_dir is None else Path(options.cache_dir)
-        _FUNCTION_CACHE[cache_key] = symbolic.compile_functions(fns, key, compile=options.compile,
-                                                                directory=directory, log=log)
+        _FUNCTION_CACHE[cache_key] = symbolic.compile_functions(build, key, names=["ik_step", "ik_cost"],
+                                                                compile=options.compile, directory=directory,
+                                                                log=log)
     return _FUNCTION_CACHE[cache_key]
 
 
@@ -374,7 +398,7 @@ class _LMKernel:
         self.targets = np.zeros((M, 3))  # C order (M, 3) == CasADi (3, M)
         self.weights = np.zeros(M)
         self.q_prev = np.zeros(D)
-        self.damping = np.array([options.damping])
+        self.damping = np.zeros(1)  # set per frame
         self.loss = np.array([float(symbolic.loss_code(options.loss))])
         self.scale = np.array([options.robust_scale])
         self.mu = np.array([1e-3])
@@ -476,7 +500,8 @@ class _NLPKernel:
         q, p = obj["q"], obj["p"]
         nlp = {"x": q, "p": p, "f": obj["f"] * _NLP_OBJECTIVE_SCALE}
         if options.method == "ipopt":
-            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.tol": 1e-10,
+            # IPOPT's own defaults, except silence and hard bounds (no relaxation of lbx/ubx)
+            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                     "ipopt.bound_relax_factor": 0.0, "ipopt.max_iter": options.max_iterations * 10}
             opts.update(options.nlp_options)
             self.solver = ca.nlpsol("ik_ipopt", "ipopt", nlp, opts)
@@ -507,7 +532,7 @@ class _NLPKernel:
         self.targets = np.zeros((marker_set.n_markers, 3))
         self.weights = np.zeros(marker_set.n_markers)
         self.q_prev = np.zeros(sk.n_dofs)
-        self.damping = np.array([options.damping])
+        self.damping = np.zeros(1)  # set per frame
         self.mu0 = 0.0  # unused (the LM kernel's initial Marquardt damping)
 
     def final_distances(self) -> np.ndarray:
@@ -573,8 +598,7 @@ class MarkerIK:
             self._kernel = _NLPKernel(marker_set, self.options)
             self.solver_info = {"method": self.options.method, "compiled": False, "library": None,
                                 "compile_seconds": 0.0, "note": ""}
-        self.solver_info.update(loss=self.options.loss, damping=self.options.damping,
-                                robust_scale=self.options.robust_scale,
+        self.solver_info.update(loss=self.options.loss, robust_scale=self.options.robust_scale,
                                 build_seconds=round(time.perf_counter() - t0, 3))
         self._backward_kernel = None  # made on the first two-pass solve
         root = self.skeleton.roots[0]
@@ -628,7 +652,10 @@ class MarkerIK:
         k = self._kernel
         k.q[:] = np.clip(q_start, self.skeleton.lower, self.skeleton.upper)
         k.q_prev[:] = k.q if q_prev is None else q_prev
-        k.damping[0] = self.options.damping * (_INIT_DAMPING_FACTOR if q_prev is None else 1.0)
+        o = self.options
+        lam = o.damping if o.damping is not None else float(np.clip(o.damping_gain * _SINGLE_FRAME_NOISE**2,
+                                                                    o.min_damping, o.max_damping))
+        k.damping[0] = lam * (_INIT_DAMPING_FACTOR if q_prev is None else 1.0)
         k.mu0 = _COLD_MU if q_prev is None else _WARM_MU
         k.targets[:] = tg
         k.weights[:] = w
@@ -642,7 +669,7 @@ class MarkerIK:
         return _NLPKernel(self.marker_set, self.options)
 
     def _pass(self, k, frames: np.ndarray, targets: np.ndarray, W: np.ndarray, usable: np.ndarray,
-              root_ok: np.ndarray, edge: np.ndarray, q_init: np.ndarray | None, bar=None) -> tuple:
+              root_ok: np.ndarray, edge: np.ndarray, lam: float, q_init: np.ndarray | None, bar=None) -> tuple:
         """One pass over ``frames`` (in that order): each frame damped towards the one solved before it.
 
         Returns ``(q (F, D), iterations (F,), status (F,), reinitialised (F,))`` indexed by frame.
@@ -673,7 +700,7 @@ class MarkerIK:
                 reinit[f] = True
                 k.q[:] = np.clip(zero if start is None else start, lower, upper)
                 k.q_prev[:] = k.q
-                k.damping[0] = o.damping * _INIT_DAMPING_FACTOR
+                k.damping[0] = lam * _INIT_DAMPING_FACTOR
                 k.mu0 = _COLD_MU
                 prev2 = None
             else:
@@ -682,7 +709,7 @@ class MarkerIK:
                     np.clip(2 * prev - prev2, lower, upper, out=k.q)
                 else:
                     k.q[:] = prev
-                k.damping[0] = o.damping * edge[f]
+                k.damping[0] = lam * edge[f]
                 k.mu0 = _WARM_MU
             gap = 0 if root_ok[f] else gap + 1
             k.targets[:] = targets[f]
@@ -708,6 +735,8 @@ class MarkerIK:
         source : a name (file) for error messages
         """
         ms, sk, o = self.marker_set, self.skeleton, self.options
+        if trajectories.n_frames == 0:
+            raise SpecificationError(f"{source or 'the capture'}: no frames to fit")
         match = match_marker_names(trajectories.names, ms.names, source=source)
         F, M = trajectories.n_frames, ms.n_markers
         pos = np.full((F, M, 3), np.nan)
@@ -728,6 +757,12 @@ class MarkerIK:
         root_ok = np.count_nonzero(W[:, self._root_markers] > 0, axis=1) >= 3
         if self._root_markers.size < 3:
             root_ok = usable >= 3
+        noise = metrics.marker_noise_sigma(pos)
+        if o.damping is not None:
+            lam = o.damping
+        else:
+            sigma = 0.0 if not math.isfinite(noise) else noise
+            lam = float(np.clip(o.damping_gain * sigma**2, o.min_damping, o.max_damping))
         # With two passes the lags cancel except near the ends, where one pass has only just started;
         # the damping ramps up over the first and last frames so that neither end is left lagging.
         if o.passes == 2:
@@ -745,10 +780,10 @@ class MarkerIK:
         try:
             if o.passes == 1:
                 q_out, iterations, status, reinit = self._pass(self._kernel, frames, targets, W, usable, root_ok,
-                                                               edge, q_init, bar)
+                                                               edge, lam, q_init, bar)
             else:
                 q_out, iterations, status, reinit = self._two_passes(frames, targets, W, usable, root_ok, edge,
-                                                                     q_init, bar)
+                                                                     lam, q_init, bar)
         finally:
             if bar is not None:
                 bar.update(F - bar.n)
@@ -767,10 +802,12 @@ class MarkerIK:
         model = ms.positions(q_out)  # (F, M, 3)
         residuals = np.linalg.norm(model - pos, axis=-1)
         motion = Motion(sk, q_out, trajectories.rate, {"source": source or "", "ik_method": o.method})
+        info = dict(self.solver_info, damping=lam, damping_automatic=o.damping is None,
+                    noise_estimate_mm=round(noise * 1e3, 4) if math.isfinite(noise) else None)
         return IKResult(motion, residuals, iterations, np.array(STATUS_NAMES, dtype=object)[status].astype(str),
-                        reinit, ms.names, match, o, seconds, dict(self.solver_info))
+                        reinit, ms.names, match, o, seconds, info)
 
-    def _two_passes(self, frames, targets, W, usable, root_ok, edge, q_init, bar) -> tuple:
+    def _two_passes(self, frames, targets, W, usable, root_ok, edge, lam, q_init, bar) -> tuple:
         """Forward and backward passes (the backward one in a second thread for the compiled LM: CasADi
         releases the GIL while a compiled function runs) and their average.
 
@@ -785,8 +822,8 @@ class MarkerIK:
         def backward() -> None:
             try:
                 results["b"] = self._pass(self._backward_kernel, frames[::-1], targets, W, usable, root_ok,
-                                          edge, None)
-            except BaseException as exc:  # re-raised in the caller's thread
+                                          edge, lam, None)
+            except BaseException as exc:  # noqa: BLE001 - re-raised in the caller's thread
                 results["error"] = exc
 
         if o.method == "lm":
@@ -794,10 +831,10 @@ class MarkerIK:
 
             worker = threading.Thread(target=backward, name="ik-backward", daemon=True)
             worker.start()
-            fwd = self._pass(self._kernel, frames, targets, W, usable, root_ok, edge, q_init, bar)
+            fwd = self._pass(self._kernel, frames, targets, W, usable, root_ok, edge, lam, q_init, bar)
             worker.join()
         else:  # IPOPT and its linear solver are not known to be thread-safe: one after the other
-            fwd = self._pass(self._kernel, frames, targets, W, usable, root_ok, edge, q_init, bar)
+            fwd = self._pass(self._kernel, frames, targets, W, usable, root_ok, edge, lam, q_init, bar)
             backward()
         if "error" in results:
             raise results["error"]

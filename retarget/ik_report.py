@@ -16,7 +16,7 @@ import numpy as np
 
 from retarget import metrics
 
-__all__ = ["build_report", "write_report", "plot_report", "PLOT_NAMES"]
+__all__ = ["PLOT_NAMES", "build_report", "plot_report", "write_report"]
 
 #: The files :func:`plot_report` writes.
 PLOT_NAMES = ("marker_residuals.png", "marker_error_over_time.png")
@@ -89,7 +89,7 @@ def build_report(result) -> dict:
             "marker_rms_mm_max": _scalar_mm(float(np.nanmax(rms))) if finite_rms.size else None,
             "marker_max_mm_max": _scalar_mm(float(np.nanmax(mx))) if finite_rms.size else None,
             "iterations_mean": round(float(result.iterations.mean()), 2) if result.n_frames else None,
-            "failing_frame_count": int(len(result.failing_frames())),
+            "failing_frame_count": len(result.failing_frames()),
         },
     }
 

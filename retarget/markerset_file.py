@@ -26,12 +26,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mocap.errors import FormatError
+from mocap.errors import FormatError, SpecificationError
 from mocap.markers import MarkerSet, MarkerSpec
 from mocap.skeleton import Skeleton
 from mocap.units import metres_per_unit
 
-__all__ = ["load_marker_set", "marker_set_from_dict", "KNOWN_KEYS"]
+__all__ = ["KNOWN_KEYS", "load_marker_set", "marker_set_from_dict"]
 
 #: Keys a marker's table may have.
 KNOWN_KEYS = ("segment", "joint", "offset", "weight")
@@ -58,7 +58,7 @@ def marker_set_from_dict(data: dict, skeleton: Skeleton, *, base: MarkerSet | No
     units = data.get("units", "m") if isinstance(data, dict) else "m"
     try:
         scale = metres_per_unit(units)
-    except Exception as exc:  # SpecificationError: name the file
+    except SpecificationError as exc:  # name the file
         raise FormatError(path, "units", str(exc)) from None
     base_by_name = {} if base is None else {m.name: m for m in base.markers}
     specs: list[MarkerSpec] = []

@@ -34,9 +34,10 @@ The IK objective (see :mod:`retarget.ik`) is ``Σₘ wₘ ρ(‖xₘ(q) − targ
 ``ρ(e) = e²`` (``"squared"``), the Huber function ``e² (e ≤ δ), 2δe − δ² (e > δ)`` or the Cauchy
 function ``δ² log(1 + e²/δ²)``; ``δ`` is ``scale`` in metres. :func:`ik_step_function` is one projected
 Levenberg–Marquardt step on it: the Gauss–Newton model with iteratively reweighted least squares
-weights ``ω = ρ'(e) / 2e`` (1 for squared loss, ``min(1, δ/e)`` for Huber), Marquardt damping
+weights ``ω = ρ'(e) / 2e`` (1 for squared loss, ``min(1, δ/e)`` for Huber), its normal equations
+built by the composite-rigid-body algorithm (:func:`normal_equations_sx`), Marquardt damping
 ``μ·diag(H)``, an active set for DOFs that sit on a bound and are pushed outwards, a sparse LDLᵀ
-solve and a clip into the bounds.
+solve (leaves first: no fill-in) and a clip into the bounds.
 """
 
 from __future__ import annotations
@@ -57,25 +58,25 @@ from mocap.markers import MarkerSet
 from mocap.skeleton import Skeleton
 
 __all__ = [
-    "LOSSES",
     "CODE_VERSION",
-    "forward_kinematics_sx",
-    "marker_positions_sx",
-    "marker_positions_function",
-    "marker_jacobian_function",
-    "ik_cost_function",
-    "ik_step_function",
-    "ik_objective_sx",
-    "gauss_newton_hessian_sx",
-    "normal_equations_sx",
-    "geometric_jacobian_sx",
-    "FKSymbols",
-    "loss_code",
-    "structure_key",
-    "cache_dir",
-    "find_compiler",
-    "compile_functions",
+    "LOSSES",
     "CompiledFunctions",
+    "FKSymbols",
+    "cache_dir",
+    "compile_functions",
+    "find_compiler",
+    "forward_kinematics_sx",
+    "gauss_newton_hessian_sx",
+    "geometric_jacobian_sx",
+    "ik_cost_function",
+    "ik_objective_sx",
+    "ik_step_function",
+    "loss_code",
+    "marker_jacobian_function",
+    "marker_positions_function",
+    "marker_positions_sx",
+    "normal_equations_sx",
+    "structure_key",
 ]
 
 #: Robust losses ρ understood by the IK functions.
@@ -84,8 +85,9 @@ LOSSES = ("squared", "huber", "cauchy")
 #: Bumped whenever the generated functions change meaning, so stale cached libraries are not used.
 CODE_VERSION = "ik-7"
 
-#: Compiler flags. -O1 compiles the ~60k-instruction step function in ~10 s; -O2 takes minutes on such
-#: straight-line code for no measurable gain (measured: 22.6 vs 24.8 µs per call).
+#: Compiler flags. -O1 compiles the ~35k-instruction step function in 5–15 s; -O2 took minutes on such
+#: straight-line code (gcc's register allocation) for < 10 % (measured on an earlier, larger step:
+#: 22.6 vs 24.8 µs per call); -O0 compiles in seconds but runs 3× slower.
 CFLAGS = ("-O1", "-fPIC", "-shared")
 
 
@@ -556,10 +558,12 @@ class CompiledFunctions(NamedTuple):
     note: str = ""
 
 
-def compile_functions(functions: list[ca.Function], key: str, *, compile: bool | None = None,
+def compile_functions(functions, key: str, *, names: list[str] | None = None, compile: bool | None = None,
                       directory: Path | None = None, log=None) -> CompiledFunctions:
     """Generate C for ``functions``, compile it once into ``directory/key/`` and load it.
 
+    ``functions`` is a list of :class:`casadi.Function`, or a callable returning one (with their
+    ``names`` given), so that a cached library is loaded without building the graphs at all.
     ``compile=None`` compiles when a compiler is found and falls back to CasADi's virtual machine
     otherwise (or when compilation fails); ``True`` requires compiled code; ``False`` never compiles.
     The library is built under a temporary name and renamed, so concurrent processes never load a
@@ -569,19 +573,33 @@ def compile_functions(functions: list[ca.Function], key: str, *, compile: bool |
 
     from mocap.errors import SpecificationError
 
-    by_name = {f.name(): f for f in functions}
+    built: list[ca.Function] | None = None if callable(functions) else list(functions)
+    if names is None:
+        if built is None:
+            raise ValueError("give the names of the functions a builder returns")
+        names = [f.name() for f in built]
+
+    def get() -> list[ca.Function]:
+        nonlocal built
+        if built is None:
+            built = list(functions())
+        return built
+
+    def on_vm(note: str) -> CompiledFunctions:
+        return CompiledFunctions({f.name(): f for f in get()}, False, None, 0.0, note)
+
     if compile is False:
-        return CompiledFunctions(by_name, False, None, 0.0, "compilation switched off")
+        return on_vm("compilation switched off")
     cc = find_compiler()
-    if cc is None:
-        if compile:
-            raise SpecificationError("compiled IK functions were requested but no C compiler was found "
-                                     "(set $CC or install gcc)")
-        return CompiledFunctions(by_name, False, None, 0.0, "no C compiler found")
     folder = (directory or cache_dir()) / key
     lib = folder / f"ik_{key}.so"
     t0 = time.perf_counter()
     if not lib.exists():
+        if cc is None:
+            if compile:
+                raise SpecificationError("compiled IK functions were requested but no C compiler was found "
+                                         "(set $CC or install gcc)")
+            return on_vm("no C compiler found")
         if log is not None:
             log(f"compiling the IK functions for this skeleton structure into {folder} (once; ~10 s)")
         try:
@@ -589,12 +607,12 @@ def compile_functions(functions: list[ca.Function], key: str, *, compile: bool |
             with tempfile.TemporaryDirectory(dir=folder) as tmp:
                 cname = f"ik_{key}.c"
                 gen = ca.CodeGenerator(cname, {"with_header": False})
-                for f in functions:
+                for f in get():
                     gen.add(f)
                 gen.generate(tmp + os.sep)
                 tmp_lib = Path(tmp) / lib.name
                 proc = subprocess.run([cc, *CFLAGS, "-o", str(tmp_lib), str(Path(tmp) / cname), "-lm"],
-                                      capture_output=True, text=True)
+                                      capture_output=True, text=True, check=False)
                 if proc.returncode != 0:
                     raise RuntimeError(proc.stderr.strip()[-2000:])
                 shutil.copy(Path(tmp) / cname, folder / cname)
@@ -602,7 +620,7 @@ def compile_functions(functions: list[ca.Function], key: str, *, compile: bool |
         except (OSError, RuntimeError) as exc:
             if compile:
                 raise SpecificationError(f"compiling the IK functions failed: {exc}") from None
-            return CompiledFunctions(by_name, False, None, 0.0, f"compilation failed: {exc}")
+            return on_vm(f"compilation failed: {exc}")
     seconds = time.perf_counter() - t0
-    loaded = {name: ca.external(name, str(lib)) for name in by_name}
+    loaded = {name: ca.external(name, str(lib)) for name in names}
     return CompiledFunctions(loaded, True, lib, seconds)

@@ -107,7 +107,7 @@ def test_missing_goals_are_ignored_and_weights_count():
 
 def test_drag_moves_the_hand_and_not_the_body():
     rig = load_rig("human")
-    sk, ms = rig.skeleton, rig.markers
+    sk = rig.skeleton
     q = sk.zero_pose()[0]
     q[sk.dof_index("shoulder_l_abd")] = -1.2  # arm down-ish
     j, off = rig.site_arrays(["hand_tip_l"])

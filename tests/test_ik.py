@@ -14,10 +14,28 @@ from retarget.ik import IKOptions, MarkerIK, match_marker_names
 
 RATE = 120.0
 
-
 @pytest.fixture(scope="module")
 def rig():
     return human()
+
+
+_SYNTH_CACHE: dict = {}
+
+
+def synth_capture(motion: str, *, noise_mm: float = 0.0, gaps: float = 0.0, frames: int = 1000, seed: int = 3):
+    """``(trajectories, q_true)`` of a ``mocap.synth`` capture of the human rig itself (planted feet)."""
+    key = (motion, noise_mm, gaps, frames, seed)
+    if key not in _SYNTH_CACHE:
+        from mocap.rigs import load_rig
+
+        synth = pytest.importorskip("mocap.synth", reason="mocap.synth (captures with ground truth) is absent")
+        spec = synth.CaptureSpec(motion=synth.MotionSpec(motion, seconds=(frames - 1) / RATE, rate=RATE),
+                                 subject=load_rig("human"),
+                                 artifacts=synth.ArtifactSpec(noise_mm=noise_mm, gap_fraction=gaps))
+        traj, truth = synth.synthesize(spec, rng=seed)
+        assert traj.n_frames == frames
+        _SYNTH_CACHE[key] = (traj, np.asarray(truth.q))
+    return _SYNTH_CACHE[key]
 
 
 @pytest.fixture(scope="module")
@@ -34,13 +52,20 @@ def joint_error_mm(sk, q, q_true):
     return metrics.joint_position_error(joint_positions(sk, q), joint_positions(sk, q_true)) * 1e3
 
 
-@pytest.mark.parametrize("kind", ["walk", "random"])
+@pytest.mark.parametrize("kind", ["walk", "run", "random"])
 def test_noise_free_fit_is_exact(rig, solver, kind):
-    """No noise, no gaps: marker RMS < 0.1 mm and mean joint-angle error < 0.05° (default options)."""
+    """No noise, no gaps: marker RMS < 0.1 mm and mean joint-angle error < 0.05° (default options).
+
+    walk/run come from ``mocap.synth`` (planted feet, heel strike and push-off); random is smooth
+    random motion over a third of every joint's range, facing anywhere."""
     sk, ms = rig
-    rng = np.random.default_rng(10)
-    q = gait_q(sk, 400, RATE, rng=rng) if kind == "walk" else random_q(sk, 400, RATE, rng=rng)
-    r = solver.solve(capture(ms, q, RATE, rng=rng))
+    if kind == "random":
+        rng = np.random.default_rng(10)
+        q = random_q(sk, 400, RATE, rng=rng)
+        tr = capture(ms, q, RATE, rng=rng)
+    else:
+        tr, q = synth_capture(kind, frames=400)
+    r = solver.solve(tr)
     assert np.nanmax(r.marker_rms) < 1e-4
     assert angle_error_deg(sk, r.q, q).mean() < 0.05
     assert set(r.status) == {"converged"}
@@ -49,14 +74,20 @@ def test_noise_free_fit_is_exact(rig, solver, kind):
 
 
 @pytest.mark.slow
+@pytest.mark.parametrize("source", ["synth", "own"])
 @pytest.mark.parametrize("kind", ["walk", "run"])
-def test_noisy_capture_with_gaps(rig, solver, kind):
+def test_noisy_capture_with_gaps(rig, solver, kind, source):
     """σ = 2 mm, 5 % gaps, 1000 frames at 120 Hz: mean joint error ≤ 1°, joint centres ≤ 5 mm, no
-    frame fails, and the residuals the report gives are what the returned poses really leave."""
+    frame fails, and the residuals the report gives are what the returned poses really leave.
+    (``synth``: mocap.synth's gait, its gaps log-normal with 30 % as 0.5–2 s stretches; ``own``: this
+    suite's generator.)"""
     sk, ms = rig
-    rng = np.random.default_rng(20 if kind == "walk" else 21)
-    q = gait_q(sk, 1000, RATE, kind=kind, rng=rng)
-    tr = capture(ms, q, RATE, noise=0.002, gaps=0.05, rng=rng)
+    if source == "synth":
+        tr, q = synth_capture(kind, noise_mm=2.0, gaps=0.05)
+    else:
+        rng = np.random.default_rng(20 if kind == "walk" else 21)
+        q = gait_q(sk, 1000, RATE, kind=kind, rng=rng)
+        tr = capture(ms, q, RATE, noise=0.002, gaps=0.05, rng=rng)
     r = solver.solve(tr)
     assert angle_error_deg(sk, r.q, q).mean() <= 1.0
     assert joint_error_mm(sk, r.q, q).mean() <= 5.0
@@ -75,8 +106,7 @@ def test_robust_loss_shrugs_off_spikes(rig):
     spiked frames it is better than squared loss; the spikes show in the report as large residuals."""
     sk, ms = rig
     rng = np.random.default_rng(30)
-    q = gait_q(sk, 1000, RATE, rng=rng)
-    clean = capture(ms, q, RATE, noise=0.002, gaps=0.05, rng=rng)
+    clean, q = synth_capture("walk", noise_mm=2.0, gaps=0.05)
     spiked_pos, where = add_spikes(clean.positions, 20, 0.05, rng)
     spiked = Trajectories(clean.names, spiked_pos, RATE)
     huber = MarkerIK(ms, options=IKOptions(loss="huber", robust_scale=0.01))
@@ -202,8 +232,8 @@ def test_match_marker_names_prefers_exact_names():
     assert list(m.indices) == [1, 2, 3] and m.unknown == ("lasi",) and not m.renamed
 
 
-@pytest.mark.parametrize("bad", [dict(method="newton"), dict(loss="l1"), dict(damping=-1.0),
-                                 dict(passes=3), dict(min_markers=2), dict(robust_scale=0.0)])
+@pytest.mark.parametrize("bad", [{"method": "newton"}, {"loss": "l1"}, {"damping": -1.0},
+                                 {"passes": 3}, {"min_markers": 2}, {"robust_scale": 0.0}])
 def test_bad_options_raise_with_the_alternatives(bad):
     with pytest.raises(SpecificationError):
         IKOptions(**bad)
@@ -272,3 +302,23 @@ def test_a_subject_turning_more_than_half_a_turn(rig, solver):
     r = solver.solve(capture(ms, q, RATE, rng=rng))
     assert angle_error_deg(sk, r.q, q).mean() < 0.05
     np.testing.assert_allclose(r.q[:, sk.dof_index("pelvis_yaw")], q[:, sk.dof_index("pelvis_yaw")], atol=1e-3)
+
+
+def test_automatic_damping_follows_the_noise(rig, solver):
+    """λ = gain · σ̂²: the floor on a clean capture (fitted without lag), 1e-3 at σ = 2 mm."""
+    sk, ms = rig
+    rng = np.random.default_rng(130)
+    q = gait_q(sk, 200, RATE, rng=rng)
+    clean = solver.solve(capture(ms, q, RATE, rng=rng))
+    noisy = solver.solve(capture(ms, q, RATE, noise=0.002, rng=rng))
+    assert clean.solver["damping_automatic"] and clean.solver["damping"] == pytest.approx(IKOptions().min_damping)
+    assert noisy.solver["noise_estimate_mm"] == pytest.approx(2.0, rel=0.05)
+    assert noisy.solver["damping"] == pytest.approx(1e-3, rel=0.1)
+    fixed = MarkerIK(ms, options=IKOptions(damping=5e-4)).solve(capture(ms, q, RATE, rng=rng))
+    assert fixed.solver["damping"] == 5e-4 and not fixed.solver["damping_automatic"]
+
+
+def test_an_empty_capture_is_a_specification_error(rig, solver):
+    _, ms = rig
+    with pytest.raises(SpecificationError, match="empty.c3d: no frames"):
+        solver.solve(Trajectories(ms.names, np.zeros((0, ms.n_markers, 3)), RATE), source="empty.c3d")

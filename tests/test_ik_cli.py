@@ -95,7 +95,7 @@ def test_fit_writes_bvh_mot_report_and_plots(walk_files, ext, tmp_path):
 
 
 def test_fit_with_mismatched_names_exits_2_and_says_why(walk_files, tmp_path, capsys):
-    d, _, tr = walk_files
+    _, _, tr = walk_files
     wrong = Trajectories(tuple(f"M{i:02d}" for i in range(tr.n_markers)), tr.positions, RATE)
     io.save(wrong, tmp_path / "wrong.trc")
     rc = main(["fit", str(tmp_path / "wrong.trc"), "-o", str(tmp_path / "x.bvh"), "--report", str(tmp_path / "r.json")])
@@ -122,10 +122,10 @@ def test_fit_help_has_examples(capsys):
 
 def test_fit_with_a_subject_file_and_a_markerset(walk_files, tmp_path):
     """--subject takes a rig JSON; --markerset re-weights (here: drops the head markers)."""
-    from mocap.rigs import rig_to_dict
+    from mocap.rigs import load_rig, rig_to_dict
 
-    d, q_true, _ = walk_files
-    rig = __import__("mocap.rigs", fromlist=["load_rig"]).load_rig("human")
+    d = walk_files[0]
+    rig = load_rig("human")
     subject = tmp_path / "subject.json"
     subject.write_text(json.dumps(rig_to_dict(rig.skeleton, rig.markers, rig.sites)))
     lines = ['units = "m"', "[markers]"]

@@ -59,7 +59,7 @@ def test_frames_over_ignores_nan():
 
 def test_retarget_exports_resolve_lazily():
     mod = importlib.import_module("retarget")
-    assert mod.__all__ == sorted(mod.__all__)
+    assert mod.__all__ == sorted(mod.__all__) and set(mod.__all__) == set(mod._EXPORTS)
     for name in mod.__all__:
         assert getattr(mod, name) is not None, name
     with pytest.raises(AttributeError):
@@ -85,3 +85,15 @@ def test_report_plots_are_written(tmp_path):
     write_report(r.report(), tmp_path / "r.json")
     text = (tmp_path / "r.json").read_text()
     assert "NaN" not in text and '"marker_rms_mm"' in text
+
+
+def test_marker_noise_sigma_sees_noise_not_motion():
+    rng = np.random.default_rng(1)
+    t = np.arange(600) / 120.0
+    smooth = np.stack([np.sin(2 * np.pi * 1.3 * t), 0.3 * np.cos(2 * np.pi * 0.7 * t), 0.1 * t], -1)[:, None, :]
+    smooth = np.repeat(smooth, 5, axis=1)  # (F, 5, 3) metres, a 1.3 Hz swing of a metre
+    assert metrics.marker_noise_sigma(smooth) < 2e-5
+    noisy = smooth + rng.normal(0, 0.002, smooth.shape)
+    noisy[100:140, 2] = np.nan  # gaps are skipped
+    assert metrics.marker_noise_sigma(noisy) == pytest.approx(0.002, rel=0.05)
+    assert np.isnan(metrics.marker_noise_sigma(noisy[:4]))

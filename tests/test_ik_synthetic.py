@@ -114,7 +114,6 @@ def add_spikes(positions: np.ndarray, count: int, size: float, rng: np.random.Ge
     """Copy with ``count`` single-sample spikes of ``size`` metres in random directions at present
     samples; returns ``(positions, spikes (count, 2) [frame, marker])``."""
     out = np.array(positions, dtype=float, copy=True)
-    F, M = out.shape[:2]
     ok = np.argwhere(~np.isnan(out[..., 0]))
     pick = ok[rng.choice(len(ok), size=count, replace=False)]
     d = rng.normal(size=(count, 3))
@@ -144,7 +143,7 @@ def human():
 # --- checks of the generator itself -------------------------------------------------------------------
 
 def test_generated_motion_is_inside_the_limits_and_smooth():
-    sk, ms = human()
+    sk, _ = human()
     rng = np.random.default_rng(0)
     for q in (gait_q(sk, 240, 120.0, kind="walk", rng=rng), gait_q(sk, 240, 120.0, kind="run", rng=rng),
               random_q(sk, 240, 120.0, rng=rng)):

@@ -5,7 +5,9 @@ import numpy as np
 import pytest
 
 from mocap import Dof, Skeleton, load_rig
-from mocap.kinematics import attached_point_positions, forward_kinematics, point_jacobian
+from mocap.kinematics import (
+    point_jacobian,
+)
 from mocap.markers import MarkerSet, MarkerSpec
 from retarget import symbolic
 
@@ -135,7 +137,6 @@ def test_unknown_loss_lists_the_choices():
 def test_step_keeps_bounds_and_solves_a_reachable_pose_in_a_few_steps():
     """Repeated ik_step calls on the small rig: within the bounds at every step, converge to the truth."""
     ms = tilted_rig()
-    sk = ms.skeleton
     lower = np.array([-1.0, -np.pi, -0.5, -0.05, -0.3, -0.4])
     upper = np.array([1.0, np.pi, 0.5, 0.05, 0.3, 0.4])
     q_true = np.array([0.2, 0.4, 0.3, 0.02, -0.1, 0.25])
@@ -215,3 +216,18 @@ def test_composite_rigid_body_normal_equations_equal_the_jacobian_products(which
                                    symbolic.loss_code(loss), 0.01, *geometry(ms))]
         np.testing.assert_allclose(out[0], out[2], atol=1e-12)
         np.testing.assert_allclose(out[1], out[3], atol=1e-12)
+
+
+def test_a_cached_library_is_loaded_without_building_the_graphs(human):
+    if symbolic.find_compiler() is None:
+        pytest.skip("no C compiler on this machine: nothing is cached")
+    from retarget.ik import IKOptions, _lm_functions
+
+    cf = _lm_functions(human, IKOptions(), None)
+
+    def must_not_build():
+        raise AssertionError("the graphs were built although the library is cached")
+
+    again = symbolic.compile_functions(must_not_build, cf.library.parent.name, names=["ik_step", "ik_cost"],
+                                       directory=cf.library.parent.parent)
+    assert again.compiled and set(again.functions) == {"ik_step", "ik_cost"}

@@ -52,7 +52,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--robust-scale-mm", type=_mm, default=10.0,
                         help="scale of the robust loss, mm (default 10)")
     parser.add_argument("--damping", type=float, default=None,
-                        help="λ of the damping towards the neighbouring frames (default 1e-3 m²/rad²)")
+                        help="λ of the damping towards the neighbouring frames, m²/rad² (default: from the "
+                             "capture's noise, 1e-3 at 2 mm)")
     parser.add_argument("--single-pass", action="store_true",
                         help="one causal pass instead of forward + backward (lags by a fraction of a frame)")
     parser.add_argument("--rms-threshold-mm", type=_mm, default=20.0, help="failing-frame RMS (default 20)")
