@@ -10,8 +10,9 @@ DESCRIPTION = """\
 Fit the joint angles of a skeleton to a marker capture, frame by frame, with hard joint limits.
 
 The skeleton and its markers come from a calibrated subject (--subject SUBJECT.json, from
-`retarget calibrate`) or a built-in rig (--rig, default human); --markerset FILE replaces the marker
-set (TOML or JSON: marker -> {segment, offset, weight}; see retarget/markerset_file.py). Capture labels
+`retarget calibrate`) or a built-in rig (--rig, default human); --markerset replaces the marker set:
+a built-in name (gait2354: OpenSim's gait2354 markers), an OpenSim MarkerSet .xml/.osim, or a TOML/JSON
+file (marker -> {segment, offset, weight}; see retarget/markerset_file.py). Capture labels
 are matched to the marker names exactly, then without a "subject:" prefix, then ignoring case; the
 report lists the markers that are missing and the labels that are unknown.
 
@@ -24,6 +25,7 @@ examples:
   retarget fit walk.c3d --subject subject.json -o walk.bvh --report walk_report.json
   retarget fit walk.trc --rig human -o walk.bvh --mot walk.mot --report r.json --plots plots/
   retarget fit walk.c3d --markerset my_markers.toml -o walk.bvh --report r.json --loss huber
+  retarget fit subject01_walk1.trc --subject subject01.json --markerset gait2354 -o walk.bvh --report r.json
   retarget fit run.c3d -o run.bvh --report r.json --method ipopt        # the reference solver
 """
 
@@ -40,7 +42,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     who = parser.add_mutually_exclusive_group()
     who.add_argument("--subject", metavar="SUBJECT.json", help="a calibrated subject (rig JSON)")
     who.add_argument("--rig", default="human", help="a built-in rig (default: human) or a rig .json")
-    parser.add_argument("--markerset", metavar="FILE", help="marker set (.toml or .json) replacing the rig's")
+    parser.add_argument("--markerset", metavar="FILE", help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, or OpenSim .xml/.osim")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.bvh", help="the fitted motion (.bvh)")
     parser.add_argument("--mot", metavar="OUT.mot", help="also write the joint coordinates as an OpenSim .mot")
     parser.add_argument("--report", required=True, metavar="REPORT.json", help="the fit report")
@@ -102,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.subject) if args.subject else load_rig(args.rig)
     markers = rig.markers
     if args.markerset:
-        from retarget.markerset_file import load_marker_set
+        from retarget.markersets import load_marker_set
 
         markers = load_marker_set(args.markerset, rig.skeleton, base=rig.markers)
     kw = {} if args.damping is None else {"damping": args.damping}
