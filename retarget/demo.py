@@ -185,7 +185,10 @@ def run_demo(out_dir: str | Path, options: DemoOptions = DemoOptions()) -> dict:
 
     # 4. transfer ---------------------------------------------------------------------------------
     def transfer_stage(tick):
-        tr = pipeline.transfer_motion(fit.motion, o.target, source_rig=fitted)
+        from retarget.smoothing import lowpass_motion
+
+        source = lowpass_motion(fit.motion, pipeline.LOWPASS_HZ)  # IK jitter off before contacts/keys
+        tr = pipeline.transfer_motion(source, o.target, source_rig=fitted)
         save(tr.motion, out / f"{o.motion}_{Path(o.target).stem}.bvh")
         pipeline.write_json(out / "transfer_report.json", tr.report)
         return tr

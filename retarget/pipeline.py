@@ -33,6 +33,9 @@ __all__ = [
 
 Log = Callable[[str], None]
 
+#: Zero-phase low-pass applied to the fitted motion before transfer and keys (0 turns it off).
+LOWPASS_HZ = 10.0
+
 
 def write_json(path: str | Path, data: dict) -> None:
     """JSON with NaN written as null (strict JSON readers reject NaN)."""
@@ -197,6 +200,12 @@ def process_clip(job) -> tuple[dict, dict]:
     metrics["marker_rms_mm"] = _mean(fit.marker_rms * 1e3)
     metrics["failing_frames"] = int(len(fit.failing_frames()))
     target_motion = None
+    cutoff = float(job.option("lowpass_hz", LOWPASS_HZ) or 0.0)
+    if cutoff > 0:
+        # IK jitter would read as foot motion to the contact detector and cost keys: filter it first
+        from retarget.smoothing import lowpass_motion
+
+        motion = lowpass_motion(motion, min(cutoff, 0.45 * motion.rate))
     if "transfer" in steps:
         tr = transfer_motion(motion, job.target, source_rig=rig)
         target_motion = tr.motion
