@@ -7,8 +7,8 @@ ext       load() returns                              default units / up     mod
 ``.trc``  :class:`~mocap.markers.Trajectories`        ``Units`` header, Y up :mod:`mocap.io.trc`
 ``.bvh``  :class:`~mocap.motion.Motion`               guessed, Y up          :mod:`mocap.io.bvh`
 ``.mot``  :class:`~mocap.io.mot.CoordinateTable`      degrees → radians      :mod:`mocap.io.mot`
-``.gltf``  (write only: Keyframes or Motion)           metres, Y up           :mod:`mocap.io.gltf`
-``.glb``   (write only: Keyframes or Motion)           metres, Y up           :mod:`mocap.io.gltf`
+``.gltf``  :class:`~mocap.motion.Motion` (write: Keyframes or Motion)  metres, Y up  :mod:`mocap.io.gltf`, :mod:`mocap.io.gltf_read`
+``.glb``   :class:`~mocap.motion.Motion` (write: Keyframes or Motion)  metres, Y up  :mod:`mocap.io.gltf`, :mod:`mocap.io.gltf_read`
 ========  ==========================================  =====================  ====================
 
 Everything is converted into the internal frame (metres, Z up, radians) and remembers what the file
@@ -27,7 +27,7 @@ import numpy as np
 
 from mocap.errors import FormatError, SpecificationError
 from mocap.interpolation import Keyframes
-from mocap.io import bvh, c3d, gltf, mot, trc
+from mocap.io import bvh, c3d, gltf, gltf_read, mot, trc
 from mocap.io.mot import CoordinateTable
 from mocap.markers import Trajectories
 from mocap.motion import Motion
@@ -43,12 +43,13 @@ __all__ = [
     "bvh",
     "c3d",
     "gltf",
+    "gltf_read",
     "mot",
     "trc",
 ]
 
 #: extension -> module whose ``read(path, **options)`` loads it
-READERS = {".bvh": bvh, ".c3d": c3d, ".trc": trc, ".mot": mot, ".sto": mot}
+READERS = {".gltf": gltf_read, ".glb": gltf_read, ".bvh": bvh, ".c3d": c3d, ".trc": trc, ".mot": mot, ".sto": mot}
 #: extension -> (accepted object type, module whose ``write(obj, path, **options)`` saves it)
 WRITERS = {".gltf": ((Keyframes, Motion), gltf), ".glb": ((Keyframes, Motion), gltf), ".bvh": (Motion, bvh), ".c3d": (Trajectories, c3d), ".trc": (Trajectories, trc),
            ".mot": (CoordinateTable, mot), ".sto": (CoordinateTable, mot)}

@@ -25,6 +25,7 @@ examples:
   retarget render walk.bvh --compare walk_game.bvh -o compare.mp4 --size 1920x1080 --fps 60
   retarget render walk.bvh --frame 120 -o pose.png
   retarget render walk.bvh --sheet -o overview.png
+  retarget render walk_game.glb -o keys_preview.mp4              # keyframes played back from glTF
 """
 
 
@@ -50,7 +51,7 @@ def _positive_float(text: str) -> float:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("motion", help="a .bvh motion (or a .c3d/.trc capture: markers only)")
+    parser.add_argument("motion", help="a .bvh or .gltf/.glb motion (or a .c3d/.trc capture: markers only)")
     parser.add_argument("-o", "--output", required=True, help="OUT.mp4 (video) or OUT.png (still or --sheet)")
     parser.add_argument("--markers", metavar="CAPTURE", help="a .c3d or .trc capture to overlay")
     parser.add_argument("--report", metavar="REPORT.json", help="a fit/calibration report: per-frame marker RMS")
@@ -96,7 +97,7 @@ def _load_panels(args: argparse.Namespace):
         rate = main.rate
         panels = [panel_from_motion(main, title=Path(args.motion).stem, markers=capture, rms=rms)]
     else:
-        raise FormatError(args.motion, None, "expected a motion (.bvh) or a marker capture (.c3d, .trc)")
+        raise FormatError(args.motion, None, "expected a motion (.bvh, .gltf, .glb) or a marker capture (.c3d, .trc)")
     if args.compare:
         other = load(args.compare)
         if not hasattr(other, "world_transforms"):
