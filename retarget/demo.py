@@ -7,7 +7,6 @@ from the ground truth. The report lands in ``report.json`` and ``report.html`` (
 from __future__ import annotations
 
 import html
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass

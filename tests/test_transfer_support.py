@@ -6,15 +6,13 @@ truth contacts of its sole sites); real files from ``tests/data/real/bvh``.
 
 from __future__ import annotations
 
-import json
-from importlib import resources
 from pathlib import Path
 
 import numpy as np
 
 from mocap.kinematics import forward_kinematics
 from mocap.motion import Motion
-from mocap.rigs import Rig, load_rig, rig_from_dict
+from mocap.rigs import load_rig
 
 REAL_BVH_DIR = Path(__file__).parent / "data" / "real" / "bvh"
 REAL_BVH = sorted(p.name for p in REAL_BVH_DIR.glob("*.bvh")) if REAL_BVH_DIR.is_dir() else []
