@@ -38,9 +38,39 @@ _EXPORTS = {
     "plot_report": "retarget.ik_report",
     "load_marker_set": "retarget.markerset_file",
     "metrics": "retarget.metrics",
+    # skeleton calibration
+    "calibrate": "retarget.calibrate",
+    "CalibrationOptions": "retarget.calibrate",
+    "CalibrationResult": "retarget.calibrate",
+    "save_subject": "retarget.calibrate",
+    # retargeting
+    "transfer": "retarget.transfer",
+    "TransferOptions": "retarget.transfer",
+    "TransferResult": "retarget.transfer",
+    # keyframes
+    "extract_keyframes": "retarget.keyframes",
+    "KeyframeResult": "retarget.keyframes",
+    # smoothing, batch, demo
+    "lowpass_motion": "retarget.smoothing",
+    "run_batch": "retarget.batch",
+    "discover_clips": "retarget.batch",
+    "run_demo": "retarget.demo",
 }
 
 __all__ = [
+    "CalibrationOptions",
+    "CalibrationResult",
+    "KeyframeResult",
+    "TransferOptions",
+    "TransferResult",
+    "calibrate",
+    "discover_clips",
+    "extract_keyframes",
+    "lowpass_motion",
+    "run_batch",
+    "run_demo",
+    "save_subject",
+    "transfer",
     "DLSResult",
     "FrameSolution",
     "IKOptions",
@@ -71,7 +101,8 @@ def __getattr__(name: str) -> Any:
     if module is None:
         raise AttributeError(f"module 'retarget' has no attribute {name!r}")
     mod = importlib.import_module(module)
-    value = mod if module.rsplit(".", 1)[-1] == name else getattr(mod, name)
+    # a module exported under its own name (``metrics``) is the module; ``transfer`` is the function
+    value = getattr(mod, name, mod)
     globals()[name] = value
     return value
 
