@@ -53,6 +53,7 @@ Every result is measured independently of the search: the keys are reconstructed
 
 from __future__ import annotations
 
+import abc
 import itertools
 import json
 import re
@@ -210,7 +211,7 @@ def _subset(ch: Channels, rot: np.ndarray, trans: np.ndarray) -> Channels:
 
 
 # --- span evaluators --------------------------------------------------------------------------
-class _SpanErrors:
+class _SpanErrors(abc.ABC):
     """Normalised error (error / budget; ≤ 1 is within bounds) of frames ``k`` inside spans ``i → j``.
 
     Subclasses implement :meth:`_frame_errors` and may precompute per-edge data (cubic tangents) in
@@ -226,8 +227,9 @@ class _SpanErrors:
         """Per-edge data for spans ``i → j`` (the fitted cubic tangents), or None."""
         return self.spans.edge_tangents(i, j)
 
+    @abc.abstractmethod
     def _frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, tangents) -> np.ndarray:
-        raise NotImplementedError
+        """Error (m) of frame ``k`` inside span ``i → j`` interpolated with ``tangents``."""
 
     def frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, ctx=None,
                      edge: np.ndarray | None = None) -> np.ndarray:
