@@ -30,19 +30,6 @@ REAL = Path(__file__).resolve().parent.parent / "tests" / "data" / "real" / "bvh
 UNITS = {"cmu_12_01_walk_cgspeed.bvh": 0.05644}
 
 
-def game_fixed():
-    """``game`` with LeftLeg/RightLeg_Xrotation limits [-160, 5] (they ship as [-5, 160], the wrong sign)
-    and hip extension to 45°."""
-    d = json.loads(resources.files("mocap.rigs").joinpath("game.json").read_text())
-    for j in d["joints"]:
-        for dof in j.get("dofs", []):
-            if dof["name"] in ("LeftLeg_Xrotation", "RightLeg_Xrotation"):
-                dof["limits_deg"] = [-160, 5]
-            if dof["name"] in ("LeftUpLeg_Xrotation", "RightUpLeg_Xrotation"):
-                dof["limits_deg"] = [-45, 160]
-    return rig_from_dict(d, source="game_fixed")
-
-
 def directions(sk, q, names):
     P = forward_kinematics(sk, q)[..., :3, 3]
     out = []
@@ -80,7 +67,7 @@ def main() -> None:
     human = load_rig("human")
     motions = {n: make_motion(MotionSpec(n, seconds=args.seconds, rate=args.rate), rng=0, subject=human)
                for n in ("walk", "run", "jump")}
-    targets = {"game": load_rig("game"), "game_fixed": game_fixed(), "humanoid_robot": load_rig("humanoid_robot")}
+    targets = {"game": load_rig("game"), "humanoid_robot": load_rig("humanoid_robot")}
     out: dict = {"feet": [], "checks": {}, "robot_arm": [], "real_source": [], "real_target": []}
 
     print(f"{'case':28s} {'skate mm':>9s} {'max':>6s} {'naive':>8s} {'pen mm':>7s} {'viol':>4s} "
@@ -142,7 +129,7 @@ def main() -> None:
         print(f"\n{'real BVH':42s} {'skate mm':>9s} {'naive':>8s} {'pen':>5s} {'viol':>4s} {'phases':>6s} {'map':>4s}")
         for f in sorted(REAL.glob("*.bvh")):
             m = real_motion(f.name, args.frames, args.rate)
-            for tname in ("humanoid_robot", "game_fixed"):
+            for tname in ("humanoid_robot", "game"):
                 rep = transfer(m, targets[tname]).report
                 row = {"file": f.name, "target": tname, **feet_row("", rep, 0.0), "mapped": len(rep["mapping"]),
                        "auto": set(rep["mapping_origin"].values()) == {"auto"}}

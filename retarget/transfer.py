@@ -124,7 +124,7 @@ class TransferOptions:
     contact_weight: float = 1e6
     hand_weight: float = 1e2
     smooth_time: float = 0.05
-    creep_speed: float = 0.05
+    creep_speed: float = 0.15
     mode: str = "auto"
     effector_label: str = "wrist_r"
     workspace_margin: float = 0.9
