@@ -49,6 +49,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="plain rotation copy with scaled root: no contact detection or foot IK")
     parser.add_argument("--hands", action="store_true", help="also pull the target's hands toward the source's")
     parser.add_argument("--root-scale", type=float, help="root trajectory factor (default: leg-length ratio)")
+    parser.add_argument("--lowpass-hz", type=float, default=0.0, metavar="HZ",
+                        help="low-pass the source (zero-phase Butterworth) first, e.g. 10 for a fresh IK fit "
+                             "whose jitter would read as foot motion (default: off; batch and demo use 10)")
 
 
 def _target(spec: str, units, up):
@@ -127,6 +130,10 @@ def run(args: argparse.Namespace) -> int:
     if args.root_scale is not None and not args.root_scale > 0:
         raise SpecificationError(f"--root-scale must be positive, got {args.root_scale}")
     options = TransferOptions(contacts=not args.no_contacts, hands=args.hands, root_scale=args.root_scale)
+    if args.lowpass_hz:
+        from retarget.smoothing import lowpass_motion
+
+        motion = lowpass_motion(motion, args.lowpass_hz)
     print(f"read  {src_path.name}: {motion.skeleton.n_joints} joints × {motion.n_frames} frames @ "
           f"{motion.rate:.6g} Hz, from {motion.meta.get('source_units', 'm')}, "
           f"{motion.meta.get('source_up', 'Z')} up")
