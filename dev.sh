@@ -30,7 +30,7 @@ setup() {
   fi
   if command -v npm >/dev/null 2>&1 && [ ! -d .cache/gltf-validator/node_modules/gltf-validator ]; then
     # the Khronos glTF validator checks exported files in the tests (skipped with a reason if absent)
-    npm install --silent --prefix .cache/gltf-validator gltf-validator >/dev/null 2>&1 || \
+    timeout 300 npm install --silent --prefix .cache/gltf-validator gltf-validator >/dev/null 2>&1 || \
       echo "[setup] note: could not install gltf-validator from npm; its test will be skipped" >&2
   fi
   local stamp="$VENV/.installed-$(sha256sum pyproject.toml | cut -c1-12)"
