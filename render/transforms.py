@@ -8,6 +8,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from mocap.rotations import matrix_from_axis_angle as matrix_from_axis_angle_3
+from mocap.rotations import matrix_from_euler
+
 __all__ = [
     "matrix_from_translation",
     "matrix_from_scale",
@@ -52,25 +55,11 @@ def matrix_from_rotation(r: np.ndarray) -> np.ndarray:
 
 
 def _rotation3_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues (``mocap.rotations``) for axes of any length; a zero axis gives the identity."""
     axis = np.asarray(axis, dtype=float)
-    angle = np.asarray(angle, dtype=float)
     norm = np.linalg.norm(axis, axis=-1, keepdims=True)
     u = np.divide(axis, norm, out=np.zeros_like(axis), where=norm > 0)
-    x, y, z = u[..., 0], u[..., 1], u[..., 2]
-    c, s = np.cos(angle), np.sin(angle)
-    C = 1.0 - c
-    shape = np.broadcast(x, angle).shape
-    r = np.empty(shape + (3, 3))
-    r[..., 0, 0] = c + x * x * C
-    r[..., 0, 1] = x * y * C - z * s
-    r[..., 0, 2] = x * z * C + y * s
-    r[..., 1, 0] = y * x * C + z * s
-    r[..., 1, 1] = c + y * y * C
-    r[..., 1, 2] = y * z * C - x * s
-    r[..., 2, 0] = z * x * C - y * s
-    r[..., 2, 1] = z * y * C + x * s
-    r[..., 2, 2] = c + z * z * C
-    return r
+    return matrix_from_axis_angle_3(u, np.where(norm[..., 0] > 0, angle, 0.0))
 
 
 def matrix_from_axis_angle(axis: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
@@ -112,12 +101,7 @@ def matrix_from_euler_xyz(angles: np.ndarray) -> np.ndarray:
 
     ``angles (..., 3)`` radians -> ``(..., 4, 4)``.
     """
-    angles = np.asarray(angles, dtype=float)
-    eye = np.eye(3)
-    rx = _rotation3_from_axis_angle(eye[0], angles[..., 0])
-    ry = _rotation3_from_axis_angle(eye[1], angles[..., 1])
-    rz = _rotation3_from_axis_angle(eye[2], angles[..., 2])
-    return matrix_from_rotation(rx @ ry @ rz)
+    return matrix_from_rotation(matrix_from_euler("XYZ", angles))
 
 
 def rotations_aligning_z(direction: np.ndarray) -> np.ndarray:
