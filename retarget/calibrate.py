@@ -478,19 +478,15 @@ def _joint_problem(model: CalibrationModel, y: np.ndarray, w: np.ndarray, s_unif
     sig_s = opts.scale_prior * s_uniform
     rows_A.append(np.hstack([np.eye(S), np.zeros((S, 3 * M))]) / sig_s)
     rows_b.append(np.full(S, s_uniform / sig_s))
-    if opts.symmetry is not None:
-        pairs = model.symmetric_pairs()
-        A_y = np.zeros((len(pairs), P))
+    # soft equalities between pairs of scales: left = right (symmetry), neighbours in a chain alike
+    for sigma, pairs in ((opts.symmetry, model.symmetric_pairs), (opts.chain_prior, model.chain_pairs)):
+        if sigma is None:
+            continue
+        pairs = pairs()
+        A = np.zeros((len(pairs), P))
         for r, (i, k) in enumerate(pairs):
-            A_y[r, i], A_y[r, k] = 1.0, -1.0
-        rows_A.append(A_y / (opts.symmetry * s_uniform))
-        rows_b.append(np.zeros(len(pairs)))
-    if opts.chain_prior is not None:
-        pairs = model.chain_pairs()
-        A_c = np.zeros((len(pairs), P))
-        for r, (i, k) in enumerate(pairs):
-            A_c[r, i], A_c[r, k] = 1.0, -1.0
-        rows_A.append(A_c / (opts.chain_prior * s_uniform))
+            A[r, i], A[r, k] = 1.0, -1.0
+        rows_A.append(A / (sigma * s_uniform))
         rows_b.append(np.zeros(len(pairs)))
     o_nom = (offsets0 * s_uniform).ravel()
     lo, hi = opts.scale_bounds
