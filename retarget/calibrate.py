@@ -42,6 +42,7 @@ from mocap.errors import SpecificationError
 from mocap.kinematics import point_jacobian
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.skeleton import Skeleton
+from retarget.calibration_posture import ReferencePosture, choose_reference_frames, posture_cost, posture_report, posture_terms
 from retarget.calibrate_model import (
     CalibrationModel,
     JointProblem,
@@ -118,11 +119,15 @@ class CalibrationOptions:
     initial_poses : {"auto", "ik", "own"}
         Where the starting poses come from: ``retarget.ik`` if importable (``auto``), or this module's
         damped least squares.
+    reference_posture : ReferencePosture or None
+        The posture the subject holds at one frame of the trial (:mod:`retarget.calibration_posture`):
+        a prior on those DOFs there, which fixes the zero of the joints whose markers cannot (hands,
+        feet, the split of a bend along the spine). ``None``: no such prior.
     progress : callable or None
         Called with short progress messages (``print`` for the CLI).
     """
 
-    n_frames: int = 40
+    n_frames: int = 100
     frames: Sequence[int] | None = None
     static: bool | None = None
     height: float | None = None
@@ -141,6 +146,7 @@ class CalibrationOptions:
     max_iter: int = 100
     solver: str = "lm"
     initial_poses: str = "auto"
+    reference_posture: ReferencePosture | None = None
     progress: Callable[[str], None] | None = field(default=None, compare=False)
 
     def __post_init__(self) -> None:
@@ -163,6 +169,8 @@ class CalibrationOptions:
                 raise SpecificationError(f"{name} must be positive, got {v}")
         if self.solver not in ("lm", "ipopt"):
             raise SpecificationError(f"solver must be 'lm' or 'ipopt', got {self.solver!r}")
+        if self.reference_posture is not None and not isinstance(self.reference_posture, ReferencePosture):
+            raise SpecificationError(f"reference_posture must be a ReferencePosture, got {type(self.reference_posture).__name__}")
         if self.initial_poses not in ("auto", "ik", "own"):
             raise SpecificationError(f"initial_poses must be 'auto', 'ik' or 'own', got {self.initial_poses!r}")
 
@@ -584,21 +592,45 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
             tracked = track_trial(start_ms, Trajectories(names, Y_all, trajectories.rate), log=say)
         if tracked is None and opts.initial_poses == "ik":
             warnings.append("retarget.ik is not available; starting poses from the built-in solver")
+    ref_frames = None
     if median:
         with _quiet_nan():
             Y = np.nanmedian(Y_all, axis=0)[None]
+        rows_src = np.array([0])
     else:
         if opts.frames is None:
             frames = select_frames(Y_all, opts.n_frames, poses=tracked, skeleton=sk)
         Y = Y_all[frames]
+        rows_src = frames
+        if opts.reference_posture is not None:
+            ref_frames = opts.reference_posture.frames
+            if ref_frames is None:
+                ref_frames = choose_reference_frames(Y_all, trajectories.rate)
+            elif max(ref_frames) >= trajectories.n_frames:
+                raise SpecificationError(f"reference posture frame {max(ref_frames)} is beyond the trial's "
+                                         f"{trajectories.n_frames} frames")
+            ref_frames = np.asarray(sorted(set(int(f) for f in ref_frames)), dtype=int)
+            # every held frame is a row of its own: each adds its markers and the posture, so marker
+            # noise averages out of the joint zeros the posture fixes (one median row pins them less)
+            frames = np.union1d(frames, ref_frames).astype(int)
+            Y = Y_all[frames]
+            rows_src = frames
     K, M = Y.shape[:2]
     vis = np.isfinite(Y[..., 0])
     W = vis * wm[None]
-    if tracked is not None and not np.all(np.isfinite(tracked[0 if median else frames])):
-        tracked = None  # explicit frames the subsampled tracking skipped
+    if tracked is not None and not np.all(np.isfinite(tracked[rows_src])):
+        # frames the subsampled tracking skipped: start them from the nearest tracked frame
+        # (re-seeded below), rather than dropping the tracking for all of them
+        done = np.flatnonzero(np.isfinite(tracked).all(axis=1))
+        if done.size == 0:
+            tracked = None
+        else:
+            tracked = tracked.copy()
+            for f in rows_src[~np.isfinite(tracked[rows_src]).all(axis=1)]:
+                tracked[f] = tracked[done[np.argmin(np.abs(done - f))]]
     if tracked is not None:
         source = "retarget.ik, tracking the trial"
-        q0 = tracked[[0]] if median else tracked[frames]
+        q0 = tracked[rows_src]
         q0, _ = reseed_frames(start_sk, start_ms.joints, start_ms.offsets, W, Y, q0)
     else:
         source = "own damped least squares"
@@ -610,6 +642,13 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
 
     say(f"solving the joint problem: {K * sk.n_dofs} pose, {model.n_scales} length and {3 * M} offset unknowns")
     pb = _joint_problem(model, Y, W, s_uniform, marker_set.offsets, opts)
+    ref_rows = None
+    if opts.reference_posture is not None:
+        ref_rows = np.array([0]) if median else np.searchsorted(frames, ref_frames)
+        ref_where = "the median posture" if median else f"frame(s) {_names([str(f) for f in ref_frames])}"
+        pb = pb._replace(posture=posture_terms(sk, opts.reference_posture, K, ref_rows))
+        say(f"reference posture at {ref_where}: {len(opts.reference_posture.values)} DOF(s) held near their "
+            f"stated values, {len(opts.reference_posture.level)} direction(s) level")
     theta0 = np.concatenate([np.full(model.n_scales, s_uniform), (marker_set.offsets * s_uniform).ravel()])
     solve = solve_joint_ipopt if opts.solver == "ipopt" else solve_joint
     first = {"max_iter": min(15, opts.max_iter)} | ({} if opts.solver == "ipopt" else {"tol": 1e-4})
@@ -653,6 +692,12 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     info = shape_information(model, pb.y, W, q, theta)
     prior_info = pb.prior_A.T @ pb.prior_A  # the priors' information (they are divided by their σ)
     sd_data = parameter_sd(info, sigma)
+    sd_with_posture = sd_data
+    if ref_rows is not None:
+        # the same with what the stated posture says about that frame (σ²/σ_posture², in metres)
+        info = shape_information(model, pb.y, W, q, theta,
+                                 posture=posture_cost(sk, pb.posture, q)[2] * sigma ** 2)
+        sd_with_posture = parameter_sd(info, sigma)
     sd_post = np.sqrt(np.clip(np.diag(np.linalg.inv(info / sigma ** 2 + prior_info)), 0, None))
     sd_prior = np.sqrt(np.clip(np.diag(np.linalg.inv(prior_info)), 0, None))
     L0 = model.nominal_lengths()
@@ -662,6 +707,8 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     off_post = sd_post[S:].reshape(M, 3).max(axis=1)
     off_prior = sd_prior[S:].reshape(M, 3).max(axis=1)
     off_data[unseen] = np.inf
+    off_posture = sd_with_posture[S:].reshape(M, 3).max(axis=1)
+    off_posture[unseen] = np.inf
     if static:
         # one posture: nothing is determined by the data alone; say which the priors hold on their own
         und_len = [model.length_names[i] for i in range(S) if len_post[i] > 0.7 * len_prior[i]]
@@ -669,6 +716,9 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     else:
         und_len = [model.length_names[i] for i in range(S) if not len_data[i] <= opts.undetermined_tol]
         und_off = [names[m] for m in range(M) if not off_data[m] <= opts.undetermined_tol]
+    # offsets that only the stated posture pins (a gauge freedom of their segment): as good as it was held
+    by_posture = [n for n in und_off if off_posture[names.index(n)] <= opts.undetermined_tol]
+    und_off = [n for n in und_off if n not in by_posture]
 
     structural = _structural_gaps(sk, marker_set, vis.any(axis=0))
     q_range = np.ptp(q, axis=0) if K > 1 else np.zeros(sk.n_dofs)
@@ -697,6 +747,16 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
         if und_off:
             warnings.append(f"marker offset(s) the trial does not determine (data-only σ > "
                             f"{opts.undetermined_tol * 1e3:g} mm), held by the priors: {_names(und_off)}")
+    posture_section = None
+    if ref_rows is not None:
+        posture_section = posture_report(sk, opts.reference_posture, q[ref_rows],
+                                         "median posture" if median else [int(f) for f in ref_frames])
+        posture_section["offsets_fixed_by_posture"] = by_posture
+        if posture_section["max_deviation_deg"] > 3 * posture_section["sigma_deg"]:
+            warnings.append(
+                f"the subject was not in the stated reference posture at {ref_where}: "
+                f"{posture_section['max_deviation_dof']} is {posture_section['max_deviation_deg']:.1f}° from it "
+                f"(σ {posture_section['sigma_deg']:g}°); check the frames (--reference-frames) or the posture")
     warnings.extend(structural)
 
     lengths = np.linalg.norm(subject.offsets[model.length_joints], axis=1)
@@ -723,6 +783,7 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
             "per_frame_rms_mm": [_finite_mm(v) for v in per_frame],
         },
         "undetermined": {"lengths": und_len, "offsets": und_off, "still_joints": still},
+        "reference_posture": posture_section,
         "solver": {"method": opts.solver, "status": sol.status, "iterations": sol.iterations,
                    "seconds": sol.seconds, "converged": sol.converged, "cost": sol.cost,
                    "unknowns": int(K * sk.n_dofs + model.n_scales + 3 * M)},
@@ -823,7 +884,7 @@ def subject_rig_dict(result: CalibrationResult, *, sites=(), description: str = 
     m["calibration"] = calib
     d = rig_to_dict(sk, result.marker_set, scaled_sites, description=description or
                     f"{sk.name} calibrated by retarget calibrate", meta=m)
-    for key in ("rest_pose", "forward"):
+    for key in ("rest_pose", "forward", "calibration_postures", "calibration_posture"):
         if template_meta and template_meta.get(key):
             d[key] = template_meta[key]
     return d

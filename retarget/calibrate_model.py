@@ -43,6 +43,7 @@ import numpy as np
 from mocap.kinematics import forward_kinematics
 from mocap.markers import MarkerSet
 from mocap.skeleton import Skeleton
+from retarget.calibration_posture import PostureTerms, posture_cost, posture_cost_sx
 from retarget.symbolic import forward_kinematics_sx, marker_positions_sx
 
 __all__ = [
@@ -337,6 +338,8 @@ class JointProblem(NamedTuple):
     prior_A, prior_b : (R, P), (R,) the priors as the linear residual ``A θ − b`` (already divided by σ)
     pose_prior : (D, D) Λ of the pose prior ``½ Σₖ qₖᵀ Λ qₖ`` (symmetric positive semi-definite)
     q_lower, q_upper : (D,) joint limits; theta_lower, theta_upper : (P,) bounds of θ
+    posture : PostureTerms or None: the reference-posture prior (:mod:`retarget.calibration_posture`)
+        on the frames where the subject held a stated posture
     """
 
     y: np.ndarray
@@ -349,6 +352,14 @@ class JointProblem(NamedTuple):
     q_upper: np.ndarray
     theta_lower: np.ndarray
     theta_upper: np.ndarray
+    posture: PostureTerms | None = None
+
+
+def _posture_terms(model: CalibrationModel, pb: JointProblem, q: np.ndarray):
+    """Cost, gradient ``(K, D)`` and Hessian ``(K, D, D)`` of the posture prior (zeros without one)."""
+    if pb.posture is None:
+        return 0.0, 0.0, 0.0
+    return posture_cost(model.skeleton, pb.posture, q)
 
 
 class JointSolution(NamedTuple):
@@ -366,7 +377,7 @@ def _cost(model: CalibrationModel, pb: JointProblem, q: np.ndarray, theta: np.nd
     x = model.marker_positions(q, theta[:S], theta[S:].reshape(M, 3))
     data = np.einsum("km,kmc->", pb.w, (x - pb.y) ** 2) / pb.noise ** 2
     prior = np.sum((pb.prior_A @ theta - pb.prior_b) ** 2)
-    return 0.5 * (data + prior + np.einsum("ka,ab,kb->", q, pb.pose_prior, q))
+    return 0.5 * (data + prior + np.einsum("ka,ab,kb->", q, pb.pose_prior, q)) + _posture_terms(model, pb, q)[0]
 
 
 def _normal_equations(model: CalibrationModel, pb: JointProblem, q: np.ndarray, theta: np.ndarray):
@@ -379,11 +390,12 @@ def _normal_equations(model: CalibrationModel, pb: JointProblem, q: np.ndarray, 
     J *= sw[..., None]
     Jq, Jt = np.ascontiguousarray(J[..., :D]), np.ascontiguousarray(J[..., D:])
     JqT = Jq.transpose(0, 2, 1)
-    H_qq = JqT @ Jq + pb.pose_prior[None]  # batched BLAS; einsum with these shapes is ~10x slower
+    _, g_posture, h_posture = _posture_terms(model, pb, q)
+    H_qq = JqT @ Jq + pb.pose_prior[None] + h_posture  # batched BLAS; einsum with these shapes is ~10x slower
     H_qt = JqT @ Jt
     Jt2 = Jt.reshape(-1, Jt.shape[-1])
     H_tt = Jt2.T @ Jt2 + pb.prior_A.T @ pb.prior_A
-    g_q = (JqT @ r[..., None])[..., 0] + q @ pb.pose_prior
+    g_q = (JqT @ r[..., None])[..., 0] + q @ pb.pose_prior + g_posture
     g_t = Jt2.T @ r.ravel() + pb.prior_A.T @ (pb.prior_A @ theta - pb.prior_b)
     return H_qq, H_qt, H_tt, g_q, g_t
 
@@ -517,6 +529,8 @@ def solve_joint_ipopt(model: CalibrationModel, pb: JointProblem, q0: np.ndarray,
     data = 0.5 * ca.dot(ca.sum1(E * E).T, ca.DM(pb.w.ravel())) / pb.noise ** 2
     pr = ca.mtimes(ca.DM(pb.prior_A), theta) - ca.DM(pb.prior_b)
     f = data + 0.5 * ca.sumsqr(pr) + 0.5 * ca.sum2(ca.sum1(Q * ca.mtimes(ca.DM(pb.pose_prior), Q)))
+    if pb.posture is not None:
+        f += posture_cost_sx(model.skeleton, pb.posture, Q)
     solver = ca.nlpsol("calibration_ipopt", "ipopt", {"x": ca.vertcat(ca.vec(Q), theta), "f": f}, {
         "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter),
         "ipopt.tol": 1e-10, "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8})
@@ -534,25 +548,29 @@ def solve_joint_ipopt(model: CalibrationModel, pb: JointProblem, q0: np.ndarray,
 
 # --- what the data determine ---------------------------------------------------------------------
 def shape_information(model: CalibrationModel, y: np.ndarray, w: np.ndarray, q: np.ndarray,
-                      theta: np.ndarray, *, eps: float = 1e-9) -> np.ndarray:
+                      theta: np.ndarray, *, eps: float = 1e-9, posture: np.ndarray | None = None) -> np.ndarray:
     """Gauss–Newton information ``(P, P)`` of the *data* term about θ, the poses profiled out.
 
     ``y (K, M, 3)``, ``w (K, M)`` as in :class:`JointProblem`; residuals in metres (no σ), so
     ``σ² · inv(information)`` is the covariance of θ for marker noise σ. ``eps`` regularises DOFs no
-    marker sees (they do not couple to θ).
+    marker sees (they do not couple to θ). ``posture (K, D, D)``, the posture prior's Hessian in the
+    same units (times σ²), adds what a stated reference posture tells about the poses (it pins the poses' gauge freedoms,
+    and with them the offsets that only those freedoms left open).
     """
     S, M = model.n_scales, model.marker_set.n_markers
     D = model.skeleton.n_dofs
     _, J = model.jacobians(q, theta[:S], theta[S:].reshape(M, 3))
     J *= np.sqrt(np.repeat(w, 3, axis=1))[..., None]
     with single_threaded_blas():
-        return _schur_information(J, D, eps)
+        return _schur_information(J, D, eps, posture)
 
 
-def _schur_information(J: np.ndarray, D: int, eps: float) -> np.ndarray:
+def _schur_information(J: np.ndarray, D: int, eps: float, posture: np.ndarray | None = None) -> np.ndarray:
     Jq, Jt = np.ascontiguousarray(J[..., :D]), np.ascontiguousarray(J[..., D:])
     JqT = Jq.transpose(0, 2, 1)
     H_qq = JqT @ Jq + eps * np.eye(D)
+    if posture is not None:
+        H_qq += posture
     H_qt = JqT @ Jt
     P = Jt.shape[-1]
     Jt2 = Jt.reshape(-1, P)

@@ -74,13 +74,16 @@ def calibrate_subject(trial: str | Path | Trajectories, out_json: str | Path, *,
     """Calibrate a subject on ``trial`` and write it to ``out_json``; returns the calibration report."""
     from mocap.io import load
     from retarget.calibrate import CalibrationOptions, calibrate, save_subject
+    from retarget.calibration_posture import rig_reference_posture
     from retarget.markersets import placement_sigma
 
     traj = load(trial) if not isinstance(trial, Trajectories) else trial
     template = capture_rig(None, rig, markerset)
     prior = placement_sigma(markerset) if markerset else None
     extra = {} if prior is None else {"offset_prior": prior}
-    result = calibrate(traj, template.markers, options=CalibrationOptions(progress=log, **extra))
+    posture = rig_reference_posture(template.meta, source=rig)
+    result = calibrate(traj, template.markers,
+                       options=CalibrationOptions(progress=log, reference_posture=posture, **extra))
     save_subject(result, out_json, sites=template.sites, template_meta=template.meta)
     if report_json:
         write_json(report_json, result.report)

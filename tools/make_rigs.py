@@ -128,7 +128,42 @@ def human():
                        "Rest pose: T-pose, facing +X, left +Y.",
         "units": "m", "up": "Z", "forward": "X", "rest_pose": "T",
         "joints": J, "markers": M, "sites": S,
+        # the ROM trial starts standing still in "relaxed"; a static trial names its own (--posture T)
+        "calibration_postures": human_calibration_postures(),
+        "calibration_posture": "relaxed",
     }
+
+
+def human_calibration_postures():
+    """What the subject holds while the calibration takes it as known (see retarget.calibration_posture).
+
+    Only the DOFs whose zero the Plug-in Gait markers cannot fix are stated; the rest come from the
+    markers. Common to all: trunk upright, head level and looking ahead, clavicles neutral, feet and
+    toes flat on the floor. The arms differ: "relaxed" (at the sides the way mocap.synth's standing
+    poses and the start of its ROM hold them: forearms 20° pronated, wrists 5° flexed), "T" (out to
+    the sides, palms down) and "A" (45° down, forearms 10° pronated).
+    """
+    common = {f"spine_{part}_{axis}": 0.0 for part, axes in
+              (("lower", ("flex", "bend")), ("mid", ("flex", "bend", "twist")), ("upper", ("flex", "bend", "twist")))
+              for axis in axes}
+    common |= {"neck_flex": 0.0, "neck_bend": 0.0, "head_flex": 0.0, "head_bend": 0.0, "head_twist": 0.0}
+    for side in "lr":
+        common |= {f"clavicle_{side}_elev": 0.0, f"clavicle_{side}_prot": 0.0, f"toe_{side}_flex": 0.0}
+    # the sole's forward and sideways directions (the foot frame's X and Y) are level when it is flat
+    level = {f"ankle_{side}": [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0]] for side in "lr"}
+    trunk = "trunk upright, head level and looking ahead, feet and toes flat on the floor"
+    arms = {
+        "relaxed": ("arms relaxed at the sides (forearms 20° pronated, wrists 5° flexed)", 20.0, 5.0),
+        "T": ("T-pose: arms out to the sides, palms down", 0.0, 0.0),
+        "A": ("A-pose: arms 45° down, forearms 10° pronated", 10.0, 0.0),
+    }
+    out = {}
+    for name, (what, pron, flex) in arms.items():
+        degrees = dict(common)
+        for side in "lr":
+            degrees |= {f"forearm_{side}_pron": pron, f"wrist_{side}_flex": flex, f"wrist_{side}_dev": 0.0}
+        out[name] = {"description": f"{what}; {trunk}", "sigma_deg": 2.0, "degrees": degrees, "level": level}
+    return out
 
 
 def _bone_frame(direction, up_hint):

@@ -124,10 +124,37 @@ def rig_from_dict(data: dict, *, source: str = "<dict>") -> Rig:
                       for x in data.get("sites", []))
         for site in sites:
             skeleton.joint_index(site.joint)
+        postures = {name: _calibration_posture(section, skeleton, C, f"{source}: calibration_postures.{name}")
+                    for name, section in data.get("calibration_postures", {}).items()}
+        default_posture = data.get("calibration_posture")
+        if default_posture is not None and default_posture not in postures:
+            raise FormatError(source, "calibration_posture", f"names no posture of calibration_postures "
+                                                             f"({', '.join(postures) or 'none'}): {default_posture!r}")
     except (KeyError, TypeError, IndexError) as exc:
         raise FormatError(source, None, f"malformed rig description ({type(exc).__name__}: {exc})") from None
-    return Rig(skeleton, MarkerSet(skeleton, markers), sites, units, up, data.get("description", ""),
-               dict(data.get("meta", {}), rest_pose=data.get("rest_pose", ""), forward=data.get("forward", "X")))
+    meta = dict(data.get("meta", {}), rest_pose=data.get("rest_pose", ""), forward=data.get("forward", "X"))
+    if postures:
+        meta["calibration_postures"] = postures
+        meta["calibration_posture"] = default_posture
+    return Rig(skeleton, MarkerSet(skeleton, markers), sites, units, up, data.get("description", ""), meta)
+
+
+def _calibration_posture(section, skeleton: Skeleton, C: np.ndarray, source: str) -> dict:
+    """One of the rig's ``calibration_postures`` (``degrees``, ``level``, …), level directions turned to Z up.
+
+    What a subject holds while a calibration takes it as known (``retarget.calibration_posture`` reads
+    it); the names are checked here so a typo is reported with the file.
+    """
+    if not isinstance(section, dict):
+        raise FormatError(source, None, "a calibration posture must be an object with 'degrees' and/or 'level'")
+    out = dict(section)
+    unknown = [n for n in section.get("degrees", {}) if n not in skeleton.dof_names]
+    unknown += [j for j in section.get("level", {}) if j not in skeleton.joint_names]
+    if unknown:
+        raise FormatError(source, None, f"names no DOF or joint of the rig: {', '.join(unknown)}")
+    out["level"] = {j: [list(C @ np.asarray(d, dtype=float)) for d in dirs]
+                    for j, dirs in section.get("level", {}).items()}
+    return out
 
 
 def rig_from_file(path: str | Path) -> Rig:

@@ -24,13 +24,22 @@ calibration's residuals in its "meta". The report (--report R.json) adds per-seg
 lengths with their data-only uncertainty, per-marker residuals and offset changes, the frames used,
 and what the trial could not determine (segments without markers, joints that never move).
 
+The trial is expected to start with the subject standing still in one of the rig's calibration
+postures (--posture; the human rig's: relaxed = arms at the sides, the default; T; A; all with the
+trunk upright, head level and feet flat). Markers cannot fix the zero of some joints (a hand's two
+markers 2 cm off are ~14° of wrist rotation; the spine's three joints share a bend any way they
+like); the posture fixes them, as OpenSim's Scale setup fixes subtalar, mtp and lumbar angles in its
+static pose and Plug-in Gait assumes a flat foot. The report says how far the fitted frames sit from
+the posture and warns if the subject clearly was not in it. --reference-frames says where it is held
+(default: the steadiest frames of the first second); --posture none assumes nothing.
+
 --markerset takes a marker-set file (TOML/JSON: marker -> joint, optional offset and weight), an
 OpenSim MarkerSet .xml/.osim, or a built-in name: gait2354 (OpenSim's gait2354 pipeline markers).
 
 examples:
   retarget calibrate rom.c3d -o subject.json --report calibration.json
   retarget calibrate static.trc --markerset gait2354 -o subject01.json
-  retarget calibrate static.c3d --static --height 1.82 -o subject.json
+  retarget calibrate static.c3d --static --posture T --height 1.82 -o subject.json
   retarget calibrate rom.c3d --markerset mylab.toml --no-symmetry -o subject.json
   retarget fit walk.c3d --subject subject.json -o walk.bvh
 """
@@ -44,8 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "default: the rig's own markers")
     p.add_argument("-o", "--output", required=True, metavar="SUBJECT.json", help="the calibrated subject (rig JSON)")
     p.add_argument("--report", metavar="R.json", help="write the calibration report (JSON)")
-    p.add_argument("--frames", type=int, default=40, metavar="N",
-                   help="frames of a moving trial used in the joint problem (default: 40)")
+    p.add_argument("--frames", type=int, default=100, metavar="N",
+                   help="frames of a moving trial used in the joint problem (default: 100)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--static", dest="static", action="store_true", default=None,
                       help="treat the trial as a static pose (default: decided from the motion)")
@@ -61,6 +70,12 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                      help="no left/right symmetry prior")
     p.add_argument("--up", choices=("Y", "Z", "auto"), help="the trial file's up axis (default: C3D Z, TRC Y)")
     p.add_argument("--units", type=units_argument, help="override the trial file's units")
+    p.add_argument("--posture", metavar="NAME",
+                   help="the calibration posture the subject holds (the rig's names; human: relaxed, T, A; "
+                        "default: the rig's default, human: relaxed) or 'none' to assume none")
+    p.add_argument("--reference-frames", metavar="A:B|F,F,…",
+                   help="trial frames (0-based) where the posture is held, e.g. 0:60 "
+                        "(default: the steadiest frames of the first second; a static trial: all of it)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
 
 
@@ -98,6 +113,7 @@ def run(args: argparse.Namespace) -> int:
 
     from mocap.atomic import atomic_write_text
     from mocap.io import load
+    from mocap.errors import SpecificationError
     from retarget.calibrate import CalibrationOptions, calibrate, save_subject
 
     def say(msg: str) -> None:
@@ -110,10 +126,21 @@ def run(args: argparse.Namespace) -> int:
     rig, markers = load_template(args.rig, args.markerset)
     from retarget.markersets import placement_sigma
 
+    from retarget.calibration_posture import parse_frames, rig_reference_posture
+
     sigma = args.offset_prior or placement_sigma(args.markerset) or CalibrationOptions.offset_prior
+    posture = None
+    if args.posture != "none":
+        frames = parse_frames(args.reference_frames) if args.reference_frames else None
+        posture = rig_reference_posture(rig.meta, args.posture, frames=frames, source=f"rig {args.rig!r}")
+        if posture is None and frames is not None:
+            raise SpecificationError(f"--reference-frames: the rig {args.rig!r} states no calibration posture")
+        if posture is not None:
+            say(f"calibration posture {args.posture or rig.meta.get('calibration_posture')!r}: {posture.description}")
     options = CalibrationOptions(n_frames=args.frames, static=args.static, height=args.height,
                                  template_height=standing_height(rig) if args.height else None,
-                                 symmetry=args.symmetry, offset_prior=sigma, progress=say)
+                                 symmetry=args.symmetry, offset_prior=sigma, reference_posture=posture,
+                                 progress=say)
     result = calibrate(traj, markers, options=options)
     meta = {"trial": str(args.trial), "template_rig": args.rig, "markerset": args.markerset or args.rig}
     save_subject(result, args.output, sites=rig.sites, meta=meta, template_meta=rig.meta,
