@@ -4,13 +4,15 @@
 frame with new parameters — no rebuilding. With ``q`` the free DOFs and ``Δ = q − q_ref`` the
 correction of the pose it starts from::
 
-    minimise   Σᵢ w_refᵢ Δᵢ²  +  w_smooth ‖Δ − Δ_prev‖²  +  Σₚ w_targetₚ ‖xₚ(q) − targetₚ‖²
-    subject to z_lowerₚ ≤ xₚ(q)_z ≤ z_upperₚ      (floor: contact → 0 ≤ z ≤ 0, free → 0 ≤ z)
+    minimise   Σᵢ w_refᵢ Δᵢ²  +  w_smooth ‖Δ − Δ_prev‖²  +  Σₚ Σₐ w_targetₚₐ (xₚₐ(q) − targetₚₐ)²
+    subject to z_lowerₚ ≤ xₚ(q)_z ≤ z_upperₚ      (the floor: 0 ≤ z for every sole point)
                lower ≤ q ≤ upper                   (the joint limits, hard)
 
 Penalising the *change* of the correction (not of the pose) smooths the corrections without lagging
-the motion, and leaves a pose that already meets every target untouched. DOFs that do not move any
-point are not variables; they stay at ``q_ref``.
+the motion, and leaves a pose that already meets every target untouched. A target's weight is given
+per point or per point and axis (``a`` in x, y, z), so that a contact can be held firmly in its place
+on the floor while its height is only a preference. DOFs that do not move any point are not
+variables; they stay at ``q_ref``.
 
 ``point_positions`` is a named :class:`casadi.Function` (``q`` -> ``x``) of the points' world positions,
 built from the same joint transforms as :func:`mocap.kinematics.forward_kinematics`.
@@ -113,7 +115,7 @@ class PointIK:
         q_ref = ca.SX.sym("q_ref", D)
         delta_prev = ca.SX.sym("delta_prev", n)
         targets = ca.SX.sym("targets", P * 3)
-        w_target = ca.SX.sym("w_target", P)
+        w_target = ca.SX.sym("w_target", P * 3)
         full = [q_ref[i] for i in range(D)]
         for k, i in enumerate(self.free):
             full[int(i)] = q[k]
@@ -124,9 +126,9 @@ class PointIK:
         delta = q - q_ref[self.free.tolist()]
         err = x - ca.reshape(targets, 3, P).T
         f = ca.sum1(ca.SX(w) * delta ** 2) + w_smooth * ca.sumsqr(delta - delta_prev) \
-            + ca.sum1(w_target * ca.sum2(err ** 2))
+            + ca.sum1(ca.sum2(ca.reshape(w_target, 3, P).T * err ** 2))
         p = ca.vertcat(q_ref, delta_prev, targets, w_target)
-        self._p_sizes = (D, n, 3 * P, P)
+        self._p_sizes = (D, n, 3 * P, 3 * P)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
                 "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "error_on_fail": False,
                 # a warm start close to the answer: start the barrier small and let it adapt
@@ -143,22 +145,23 @@ class PointIK:
     def solve(self, q_ref: np.ndarray, *, targets: np.ndarray, w_target: np.ndarray, z_lower: np.ndarray,
               z_upper: np.ndarray, delta_prev: np.ndarray | None = None, x0: np.ndarray | None = None,
               tol: float = 1e-7) -> IKFrameResult:
-        """One frame. ``targets (P, 3)``, ``w_target (P,)``, ``z_lower``/``z_upper (P,)`` (±inf allowed);
-        ``delta_prev (n_free,)`` the previous frame's correction; ``x0`` a start for the free DOFs."""
+        """One frame. ``targets (P, 3)``, ``w_target (P,)`` or per axis ``(P, 3)``, ``z_lower``/``z_upper
+        (P,)`` (±inf allowed); ``delta_prev (n_free,)`` the previous frame's correction; ``x0`` a start
+        for the free DOFs."""
         q_ref = np.asarray(q_ref, float)
         n = self.free.size
         dp = np.zeros(n) if delta_prev is None else np.asarray(delta_prev, float)
         targets = np.asarray(targets, float).reshape(self.n_points, 3)
-        w_target = np.asarray(w_target, float).reshape(self.n_points)
+        w_target = _axis_weights(w_target, self.n_points)
         x_ref = self.positions(q_ref)
         z = x_ref[:, 2]
         meets = (np.all(z >= z_lower - tol) and np.all(z <= z_upper + tol)
-                 and np.all(w_target * np.sum((x_ref - targets) ** 2, axis=1) < 1e-12)
+                 and np.all(np.sum(w_target * (x_ref - targets) ** 2, axis=1) < 1e-12)
                  and np.all(np.abs(dp) < 1e-12))
         if meets:
             return IKFrameResult(q_ref.copy(), True, 0, False)
         start = np.clip(q_ref[self.free] + dp if x0 is None else x0, self.lower, self.upper)
-        p = np.concatenate([q_ref, dp, targets.reshape(-1), w_target])
+        p = np.concatenate([q_ref, dp, targets.reshape(-1), w_target.reshape(-1)])
         sol = self.solver(x0=start, p=p, lbx=self.lower, ubx=self.upper, lbg=z_lower, ubg=z_upper)
         stats = self.solver.stats()
         q = q_ref.copy()
@@ -171,6 +174,14 @@ class PointIK:
             stats.get("return_status") in ("Search_Direction_Becomes_Too_Small", "Solved_To_Acceptable_Level")
             and feasible)
         return IKFrameResult(q, ok, int(stats.get("iter_count", 0)), True)
+
+
+def _axis_weights(w: np.ndarray, n_points: int) -> np.ndarray:
+    """``(P, 3)`` weights from ``(P,)`` (the same on every axis) or ``(P, 3)``."""
+    w = np.asarray(w, float)
+    if w.size == n_points:
+        return np.repeat(w.reshape(n_points, 1), 3, axis=1)
+    return w.reshape(n_points, 3)
 
 
 def correction_weights(skeleton: Skeleton, size: float) -> np.ndarray:
@@ -195,8 +206,8 @@ def solve_frames(ik: PointIK, q_ref: np.ndarray, *, targets: np.ndarray, w_targe
                  z_lower: np.ndarray, z_upper: np.ndarray) -> tuple[np.ndarray, dict]:
     """Solve every frame in order, each correction smoothed toward the previous frame's.
 
-    q_ref : (F, D); targets : (F, P, 3); w_target, z_lower, z_upper : (F, P). Returns ``q (F, D)`` and
-    ``{"frames_solved", "failures", "mean_iterations"}``.
+    q_ref : (F, D); targets : (F, P, 3); w_target : (F, P) or per axis (F, P, 3); z_lower, z_upper :
+    (F, P). Returns ``q (F, D)`` and ``{"frames_solved", "failures", "mean_iterations"}``.
     """
     out = np.array(q_ref, float)
     delta = np.zeros(ik.free.size)

@@ -19,6 +19,15 @@ phase so far (a foot rolling over a point moves it slowly and close to the floor
 ``min_gap`` are closed and contacts shorter than ``min_duration`` dropped. Thresholds are given for a
 leg 0.85 m long and scaled with the skeleton (``size``), so a figure read in the wrong units still
 gets its contacts. The floor is estimated per point as a low percentile of its height, unless given.
+
+Those thresholds have to let a marker fit's noise through (its feet jitter at a few cm/s while they
+stand), and so they also let through a point that is still settling as it lands, or already rolling
+off the floor as the heel rises, when the motion is exact. Last, each phase is therefore **settled**:
+its first and last frames are dropped while the point moves faster than ``settle`` (10) times the
+motion's own noise speed — the median speed of the points over all their contacts, which is zero
+for an exact (synthetic) motion and a few cm/s for a marker fit, whose phases this leaves as the
+thresholds found them — so that a contact starts once the point has come to rest and ends when it
+starts to leave, as far as the data can tell.
 """
 
 from __future__ import annotations
@@ -68,7 +77,9 @@ class ContactPoint:
 
 @dataclass(frozen=True)
 class ContactOptions:
-    """Detection thresholds (see the module docstring); lengths for a 0.85 m leg."""
+    """Detection thresholds (see the module docstring); lengths for a 0.85 m leg. ``settle``: a
+    contact's first and last frames faster than this many times the motion's noise speed are not
+    contact (``math.inf`` keeps the phases as the thresholds find them)."""
 
     height: float = 0.025
     speed: float = 0.15
@@ -78,9 +89,10 @@ class ContactOptions:
     min_duration: float = 0.05
     min_gap: float = 0.05
     floor_percentile: float = 5.0
+    settle: float = 10.0
 
     def __post_init__(self) -> None:
-        for name in ("height", "speed", "min_duration", "min_gap"):
+        for name in ("height", "speed", "min_duration", "min_gap", "settle"):
             if not getattr(self, name) >= 0:
                 raise SpecificationError(f"contact option {name} must be >= 0, got {getattr(self, name)}")
         for name in ("exit_factor", "exit_height_factor"):
@@ -273,13 +285,34 @@ def detect_contacts(positions: np.ndarray, rate: float, *, options: ContactOptio
         count = np.where(new, np.where(state & new, count, 0.0) + 1.0, 0.0)
         state = new
         out[f] = state
-    gap, dur = round(options.min_gap * rate), round(options.min_duration * rate)
+    gap, dur = round(options.min_gap * rate), max(round(options.min_duration * rate), 1)
     for p in range(P):
         phases = contact_phases(out[:, p])
         for (_, b0), (a1, _) in itertools.pairwise(phases):
             if a1 - b0 <= gap:
                 out[b0:a1, p] = True
         for a, b in contact_phases(out[:, p]):
-            if b - a < max(dur, 1):
+            if b - a < dur:
                 out[a:b, p] = False
+    return _settle(out, v, options.settle, size, dur)
+
+
+#: m/s for a 0.85 m leg: the noise speed below which a point counts as at rest — far below any motion
+#: a capture can show, far above the rounding of forward kinematics.
+_REST_SPEED = 1e-7
+
+
+def _settle(contacts: np.ndarray, v: np.ndarray, factor: float, size: float, min_frames: int) -> np.ndarray:
+    """Each phase of ``contacts (F, P)`` without its first and last frames that move faster than
+    ``factor`` times the median speed over all contacts (``v (F, P)``); phases left shorter than
+    ``min_frames`` are dropped (module docstring)."""
+    if not contacts.any() or not np.isfinite(factor):
+        return contacts
+    limit = factor * float(np.median(v[contacts])) + _REST_SPEED * size
+    out = np.zeros_like(contacts)
+    for p in range(contacts.shape[1]):
+        for a, b in contact_phases(contacts[:, p]):
+            rest = np.flatnonzero(v[a:b, p] <= limit)
+            if rest.size and rest[-1] + 1 - rest[0] >= min_frames:
+                out[a + rest[0]:a + rest[-1] + 1, p] = True
     return out

@@ -17,8 +17,13 @@ The steps, for a humanoid target (:func:`transfer`):
    contacts detected on the source's sole points are given to the target's points of the same side
    and role (heel, ball, toe); a per-frame CasADi IK holds each contacting point fixed on the floor,
    keeps every sole point above it, respects the limits as hard bounds and otherwise stays as close
-   as possible to step 5's pose. Height corrections are ramped in over ``blend_time`` before a
-   landing; after lift-off a correction fades with the time constant ``smooth_time``.
+   as possible to step 5's pose. A contact's place on the floor is held with the full weight, its
+   height (the source point's, scaled) with ``height_weight`` of it: a foot of other proportions
+   cannot match the heights of its heel, ball and toe at every frame while two of them stay put.
+   Corrections are ramped in over ``blend_time`` before a landing; after lift-off a correction fades
+   with the time constant ``smooth_time``. A source that already holds a foot still, on its own
+   skeleton, gets it back unchanged: the anchors are where its points rest, and a contact begins
+   and ends where they come to rest and start to move (:mod:`retarget.contacts`).
 
 A skeleton whose rest pose is not a standing pose (some BVH files draw every bone along one axis
 and turn them into place in every frame) is aligned from its most upright standing frame instead —
@@ -107,6 +112,10 @@ class TransferOptions:
     hands : also pull the target's wrists toward the source's (scaled) wrists, softly
     blend_time : seconds over which a contact's height correction is ramped in before landing
     contact_weight, hand_weight : IK weights of point targets (per m²; joint corrections cost 1 per rad²)
+    height_weight : fraction of ``contact_weight`` a contact's height is held with (its floor position
+        gets the whole weight): where a foot of other proportions cannot match the source's heel, ball
+        and toe heights at once — once two of its points are held its pitch is fixed — the heights
+        give way, not the positions
     smooth_time : seconds; IK corrections fade with this time constant once nothing holds them
     creep_speed : m/s (for a 0.85 m leg); a contact whose source point moves this fast is held with
         half the weight, so that of two points of one foot the one that stays put wins
@@ -122,6 +131,7 @@ class TransferOptions:
     hands: bool = False
     blend_time: float = 0.15
     contact_weight: float = 1e6
+    height_weight: float = 0.01
     hand_weight: float = 1e2
     smooth_time: float = 0.05
     creep_speed: float = 0.15
@@ -136,6 +146,8 @@ class TransferOptions:
             raise SpecificationError(f"root_scale must be positive, got {self.root_scale}")
         if self.blend_time < 0:
             raise SpecificationError(f"blend_time must be >= 0, got {self.blend_time}")
+        if not 0 < self.height_weight <= 1:
+            raise SpecificationError(f"height_weight must be in (0, 1], got {self.height_weight}")
 
 
 class TransferResult(NamedTuple):
@@ -386,11 +398,12 @@ def _hold(tgt: Skeleton, naive: np.ndarray, plan: ContactPlan, rate: float, opti
     points = tuple(plan.points) + tuple(hand_points)
     x = point_positions(forward_kinematics(tgt, naive), points)
     P, Pf = len(points), len(plan.points)
-    targets, weights = x.copy(), np.zeros((F, P))
+    targets, weights = x.copy(), np.zeros((F, P, 3))
     if Pf:
-        targets[:, :Pf], weights[:, :Pf] = contact_targets(
+        targets[:, :Pf], w = contact_targets(
             x[:, :Pf], plan.contacts, plan.points, round(options.blend_time * rate), options.contact_weight,
             plan.heights, plan.firmness, plan.flat)
+        weights[:, :Pf] = w[..., None] * np.array([1.0, 1.0, options.height_weight])
     if hand_targets is not None:
         targets[:, Pf:] = hand_targets
         weights[:, Pf:] = options.hand_weight

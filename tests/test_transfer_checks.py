@@ -52,10 +52,23 @@ def test_identity_with_contacts_is_exact(walk):
     assert r.report["foot_skating_mm"] < 1e-3 and r.report["limit_violations"] == 0
 
 
+@pytest.mark.parametrize("name", ["walk", "run", "jump"])
+def test_identity_with_detected_contacts_is_exact(name):
+    """Contacts detected on the source itself: they start where a point has come to rest and end where
+    it starts to move (a ball rolling off the floor as the heel rises is not held), the anchors are
+    where the points rest and the heights theirs, so the contact IK has nothing to do."""
+    m, _ = synth_motion(name, seconds=2.0, rate=50.0)
+    r = transfer(m, load_rig("human"))
+    assert r.report["contact_phases"] > 0 and r.report["ik"]["frames_solved"] == 0
+    assert np.abs(r.motion.q - m.q).max() < 1e-6
+    assert r.report["foot_skating_mm"] < 1e-3
+
+
+@pytest.mark.parametrize("given", [True, False], ids=["given", "detected"])
 @pytest.mark.parametrize("factor", [0.5, 2.0])
-def test_uniformly_scaled_copy_keeps_angles_and_scales_the_root(walk, factor):
+def test_uniformly_scaled_copy_keeps_angles_and_scales_the_root(walk, factor, given):
     m, truth = walk
-    r = transfer(m, m.skeleton.scaled(factor), source_contacts=truth)
+    r = transfer(m, m.skeleton.scaled(factor), source_contacts=truth if given else None)
     rot = m.skeleton.dof_is_rotation
     assert r.report["root_scale"] == pytest.approx(factor)
     assert np.abs(r.motion.q[:, rot] - m.q[:, rot]).max() < 1e-6
@@ -215,9 +228,10 @@ def test_contact_detection_finds_the_synthetic_truth(walk):
     tru = np.stack([truth[p.name] for p in pts], axis=1)
     recall = (det & tru).sum() / tru.sum()
     precision = (det & tru).sum() / det.sum()
-    # the truth counts a site only while it is exactly on the floor and still; the detector also
-    # takes the ball creeping up near the floor as the foot rolls onto the toes
-    assert recall > 0.95 and precision > 0.65, (recall, precision)
+    # the truth counts a site only while it is exactly on the floor and still; the height and speed
+    # thresholds also take the ball creeping up near the floor as the foot rolls onto the toes, but
+    # on an exact motion a contact ends as soon as the point starts to move
+    assert recall > 0.95 and precision > 0.99, (recall, precision)
     assert r.motion.n_frames == m.n_frames
 
 
@@ -240,12 +254,72 @@ def test_detection_hysteresis_min_duration_and_gaps():
     assert contact_phases(c) == [(10, 50)]
 
 
+def _landing_and_roll_off(rate: float) -> np.ndarray:
+    """A point (F, 1, 3) coming down onto the floor and slowing to a stop at frame 40, resting until
+    frame 80, then creeping back and up as a ball does when the heel rises, slowly enough for the
+    thresholds."""
+    t = np.arange(120) / rate
+    x = np.zeros((120, 1, 3))
+    land, lift = 40 / rate, 80 / rate
+    s = np.clip((land - t) / (10 / rate), 0.0, None)   # 1 ten frames before landing, 0 from landing on
+    x[:, 0, 0] = 0.01 * s ** 2
+    x[:, 0, 2] = 0.01 * s ** 2
+    r = np.clip(t - lift, 0.0, None)
+    x[:, 0, 0] -= 0.06 * r
+    x[:, 0, 2] += 0.1 * r
+    return x
+
+
+def test_detection_settles_contacts_on_exact_data():
+    """An exact motion's contact is the frames where the point is at rest, not the slow frames either side."""
+    rate = 100.0
+    x = _landing_and_roll_off(rate)
+    loose = detect_contacts(x, rate, options=ContactOptions(settle=np.inf), floor=0.0)[:, 0]
+    a, b = contact_phases(loose)[0]
+    assert a < 40 and b > 81  # the thresholds alone let in the landing and the roll-off
+    assert contact_phases(detect_contacts(x, rate, floor=0.0)[:, 0]) == [(40, 81)]
+
+
+def test_detection_settling_leaves_noisy_contacts_to_the_thresholds():
+    """Jitter of a marker fit (here ±1 mm, ~5 cm/s): far faster than rest, so settling trims nothing."""
+    rate = 100.0
+    x = _landing_and_roll_off(rate) + np.random.default_rng(0).normal(0.0, 0.0005, (120, 1, 3))
+    loose = detect_contacts(x, rate, options=ContactOptions(settle=np.inf), floor=0.0)
+    assert loose.any() and np.array_equal(detect_contacts(x, rate, floor=0.0), loose)
+
+
 def test_detection_thresholds_scale_with_the_figure():
     x = np.zeros((50, 1, 3))
     x[:, 0, 2] = 0.04  # 4 cm: too high for a 0.85 m leg, fine for a giant twice as big
     x[:, 0, 0] = np.linspace(0, 0.001, 50)
     assert not detect_contacts(x, 50.0, floor=0.0).any()
     assert detect_contacts(x, 50.0, floor=0.0, size=2.0).all()
+
+
+def test_point_ik_weights_per_axis():
+    """Heel and ball of one foot held where they stand, the heel asked 3 cm up: with the height
+    weighted less the points slide less and the heights give way; (P,) weights are (P, 3) ones."""
+    from retarget.contact_ik import PointIK, correction_weights
+
+    sk = load_rig("human").skeleton
+    pts = [p for p in _points(sk) if p.side == "l" and p.role in ("heel", "ball")]
+    ik = PointIK(sk, [p.joint for p in pts], [p.offset for p in pts], w_ref=correction_weights(sk, 0.85),
+                 w_smooth=0.0)
+    q0 = np.zeros(sk.n_dofs)
+    targets = ik.positions(q0)
+    targets[0, 2] += 0.03
+    free = np.full(2, np.inf)
+
+    def solve(w):
+        r = ik.solve(q0, targets=targets, w_target=w, z_lower=-free, z_upper=free)
+        x = ik.positions(r.q)
+        return r, np.linalg.norm(x[:, :2] - targets[:, :2], axis=1).max(), np.abs(x[:, 2] - targets[:, 2]).max()
+
+    same, slide, rise = solve(np.full(2, 1e6))
+    same3, _, _ = solve(np.full((2, 3), 1e6))
+    _, slide_axis, rise_axis = solve(np.array([[1e6, 1e6, 1e4]] * 2))
+    assert np.abs(same.q - same3.q).max() < 1e-9
+    assert slide_axis < 0.5 * slide and rise_axis > rise
 
 
 # --- metrics -------------------------------------------------------------------------------------

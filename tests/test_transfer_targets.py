@@ -1,8 +1,9 @@
 """Synthetic walking, running and jumping retargeted to the built-in characters and robots.
 
 Acceptance: foot skating ≤ 2 mm (mean sliding per contact phase, beside the plain rotation copy's
-figure), floor penetration ≤ 2 mm, no joint-limit violations; for ``robot_arm`` the tool follows the
-hand within a millimetre where the hand is within reach.
+figure), floor penetration ≤ 2 mm, no joint-limit violations — on the exact synthetic motions and on
+synthetic captures fitted by marker IK; for ``robot_arm`` the tool follows the hand within a
+millimetre where the hand is within reach.
 """
 
 from __future__ import annotations
@@ -30,6 +31,33 @@ def _check_feet(report, *, skating_mm=2.0):
     assert report["floor_penetration_mm"] <= 2.0
     assert report["limit_violations"] == 0
     assert report["ik"]["failures"] == 0
+
+
+@pytest.fixture(scope="module")
+def fitted():
+    """Synthetic captures (2 mm marker noise, 5 % gaps) fitted by marker IK and low-passed at 10 Hz,
+    as the pipeline hands them to the transfer: their feet jitter where the truth stands still."""
+    from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
+    from retarget.ik import MarkerIK
+    from retarget.smoothing import lowpass_motion
+
+    ik = MarkerIK(load_rig("human").markers)
+    out = {}
+    for name in MOTIONS:
+        spec = CaptureSpec(motion=MotionSpec(name, seconds=3.0, rate=60.0),
+                           artifacts=ArtifactSpec(noise_mm=2.0, gap_fraction=0.05))
+        traj, _ = synthesize(spec, rng=3)
+        out[name] = lowpass_motion(ik.solve(traj).motion, 10.0)
+    return out
+
+
+@pytest.mark.parametrize("target", ["game", "humanoid_robot"])
+@pytest.mark.parametrize("name", MOTIONS)
+def test_marker_fitted_captures(fitted, name, target):
+    """The feet held although the source's own jitter (the naive copy slides 5-65 mm per phase), and
+    although the game character's feet cannot match the source's heel, ball and toe heights at once."""
+    r = transfer(fitted[name], target)
+    _check_feet(r.report)
 
 
 @pytest.mark.parametrize("name", MOTIONS)
