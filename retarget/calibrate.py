@@ -127,7 +127,7 @@ class CalibrationOptions:
         Called with short progress messages (``print`` for the CLI).
     """
 
-    n_frames: int = 100
+    n_frames: int = 200
     frames: Sequence[int] | None = None
     static: bool | None = None
     height: float | None = None

@@ -53,8 +53,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "default: the rig's own markers")
     p.add_argument("-o", "--output", required=True, metavar="SUBJECT.json", help="the calibrated subject (rig JSON)")
     p.add_argument("--report", metavar="R.json", help="write the calibration report (JSON)")
-    p.add_argument("--frames", type=int, default=100, metavar="N",
-                   help="frames of a moving trial used in the joint problem (default: 100)")
+    p.add_argument("--frames", type=int, default=200, metavar="N",
+                   help="frames of a moving trial used in the joint problem (default: 200)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--static", dest="static", action="store_true", default=None,
                       help="treat the trial as a static pose (default: decided from the motion)")
