@@ -47,8 +47,9 @@ class ReferencePosture:
     sigma : float
         σ of the prior (radians): how exactly a subject holds such a posture.
     frames : tuple of int or None
-        The trial frames where it is held; ``None``: the steadiest, best-seen frames of the trial's
-        first second (:func:`choose_reference_frames`; several, so that marker noise averages out).
+        The trial frames where it is held; ``None``: the steadiest, best-seen frames of the still
+        stretch the trial starts with (:func:`choose_reference_frames`; several, so that marker noise
+        averages out).
         Ignored for a static trial (its median posture).
     description : str
         What the subject was asked to do, for the report.
@@ -170,23 +171,30 @@ def parse_frames(text: str) -> tuple[int, ...]:
 
 
 def choose_reference_frames(positions: np.ndarray, rate: float, *, usable: np.ndarray | None = None,
-                            seconds: float = 1.0, count: int = 30) -> np.ndarray:
-    """Up to ``count`` frames of the trial's first ``seconds``: the best seen, then the steadiest.
+                            seconds: float = 1.0, count: int = 30, drift: float = 0.015) -> np.ndarray:
+    """Up to ``count`` frames of the still stretch the trial starts with.
 
-    ``positions (F, M, 3)`` metres with NaN gaps; ``usable (F,)`` marks frames that may be chosen
-    (e.g. those a tracking solved). Among the candidates with the fewest gaps, the ones whose markers
-    move least (mean speed over neighbouring frames): the posture is held there, not passed through.
-    Returns sorted frame indices.
+    ``positions (F, M, 3)`` metres with NaN gaps; ``usable (F,)`` marks frames that may be chosen.
+    The stretch runs from the first usable frame for at most ``seconds``, and ends where the markers
+    have moved more than ``drift`` (mean over the markers seen in both frames) from where they were
+    at its start: postural sway stays inside it, the first movement of the trial does not (a pose
+    held later in the trial is not the stated posture, however still). Among its frames with the
+    fewest gaps, the ``count`` steadiest (mean marker speed over neighbouring frames). Returns sorted
+    frame indices.
     """
     F = positions.shape[0]
-    n = max(1, min(F, int(round(seconds * rate)) + 1))
     ok = np.ones(F, dtype=bool) if usable is None else np.asarray(usable, dtype=bool).copy()
-    cand = np.flatnonzero(ok[:n])
-    if cand.size == 0:
-        cand = np.flatnonzero(ok)[:1]
-        if cand.size == 0:
-            raise SpecificationError("no frame of the trial can serve as the reference posture")
-        return cand
+    first = np.flatnonzero(ok & np.isfinite(positions[..., 0]).any(axis=1))
+    if first.size == 0:
+        raise SpecificationError("no frame of the trial can serve as the reference posture")
+    f0 = int(first[0])
+    stop = min(F, f0 + max(1, int(round(seconds * rate)) + 1))
+    with np.errstate(invalid="ignore"):
+        moved = np.linalg.norm(positions[f0:stop] - positions[f0], axis=-1)  # (n, M)
+    mean_moved = np.array([np.nanmean(m) if np.isfinite(m).any() else 0.0 for m in moved])
+    away = np.flatnonzero(mean_moved > drift)
+    stop = f0 + (int(away[0]) if away.size else stop - f0)
+    cand = np.flatnonzero(ok[f0:stop]) + f0
     gaps = np.isnan(positions[cand, :, 0]).sum(axis=1)
     cand = cand[gaps == gaps.min()]
     lo, hi = np.clip(cand - 1, 0, F - 1), np.clip(cand + 1, 0, F - 1)

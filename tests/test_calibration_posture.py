@@ -85,15 +85,18 @@ def test_feet_flat_in_the_zero_pose():
 
 
 # --- frames, names, files ----------------------------------------------------------------------------
-def test_reference_frames_are_early_complete_and_steady():
+def test_reference_frames_are_the_still_start_not_a_later_hold():
     rng = np.random.default_rng(2)
     F, M = 200, 5
-    x = np.cumsum(rng.normal(0, 0.01, (F, M, 3)), axis=0)  # moving everywhere…
-    x[20:40] = x[20]  # …but held still over frames 20-39
-    x[25, 2] = np.nan  # one of them has a gap
+    x = np.cumsum(rng.normal(0, 0.01, (F, M, 3)), axis=0)  # moving…
+    x[:36] = x[36]  # …after standing still for the first 36 frames (0.6 s)…
+    x[100:140] = x[100]  # …and holding another pose later, stiller than the start
+    x[:36] += rng.normal(0, 0.002, (36, M, 3))  # the sway of someone standing
+    x[25, 2] = np.nan  # one of the still frames has a gap
     frames = choose_reference_frames(x, rate=60.0, count=10)
-    assert len(frames) == 10 and frames.min() >= 20 and frames.max() < 40 and 25 not in frames
+    assert len(frames) == 10 and frames.max() < 40 and 25 not in frames
     assert choose_reference_frames(x, rate=60.0, usable=np.arange(F) >= 30, count=4).min() >= 30
+    assert choose_reference_frames(x, rate=60.0, count=100).max() < 40  # within 15 mm of the start, never the later hold
 
 
 def test_parse_frames():

@@ -31,7 +31,8 @@ markers 2 cm off are ~14° of wrist rotation; the spine's three joints share a b
 like); the posture fixes them, as OpenSim's Scale setup fixes subtalar, mtp and lumbar angles in its
 static pose and Plug-in Gait assumes a flat foot. The report says how far the fitted frames sit from
 the posture and warns if the subject clearly was not in it. --reference-frames says where it is held
-(default: the steadiest frames of the first second); --posture none assumes nothing.
+(default: the still stretch the trial starts with, at most its first second); --posture none
+assumes nothing.
 
 --markerset takes a marker-set file (TOML/JSON: marker -> joint, optional offset and weight), an
 OpenSim MarkerSet .xml/.osim, or a built-in name: gait2354 (OpenSim's gait2354 pipeline markers).
@@ -75,7 +76,7 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "default: the rig's default, human: relaxed) or 'none' to assume none")
     p.add_argument("--reference-frames", metavar="A:B|F,F,…",
                    help="trial frames (0-based) where the posture is held, e.g. 0:60 "
-                        "(default: the steadiest frames of the first second; a static trial: all of it)")
+                        "(default: the still stretch the trial starts with, at most 1 s; a static trial: all of it)")
     p.add_argument("--quiet", action="store_true", help="no progress messages")
 
 
