@@ -13,9 +13,11 @@ right alike and consecutive collinear pieces of a chain alike. The objective, in
 
     ½ Σₖ Σₘ wₘ vₖₘ ‖xₘ(qₖ, s, o) − yₖₘ‖² / σ² + ½ Σₘ ‖oₘ − (B s)ⱼₘ o⁰ₘ‖² / σₒ²
       + ½ Σᵢ (sᵢ − s₀)² / (σₛ s₀)² + ½ Σ₍ₗ,ᵣ₎ (sₗ − sᵣ)² / (σ_sym s₀)² + ½ Σ₍ᵢ,ₖ₎ (sᵢ − sₖ)² / (σ_chain s₀)²
-      + ½ ε Σₖ ‖qₖ‖²
+      + ½ ε Σₖ ‖qₖ‖² + ½ Σ_{k held} [ Σₐ (qₖₐ − rₐ)² + Σ_l ((Rⱼ(qₖ) d_l)·ẑ)² ] / σ_r²
 
-(``v`` is 0 where a sample is missing, ``B`` :meth:`CalibrationModel.body_scale_matrix`), solved by
+(``v`` is 0 where a sample is missing, ``B`` :meth:`CalibrationModel.body_scale_matrix`; the last
+term is the stated reference posture on the frames where the subject holds it — joint values ``r``
+and directions ``d`` that are level, e.g. the soles — see :mod:`retarget.calibration_posture`), solved by
 :func:`retarget.calibrate_model.solve_joint`. The trial is first tracked frame to frame by
 ``retarget.ik`` on the uniformly scaled template; the ``K`` frames are then chosen in joint space
 (every joint that moves gets its extremes) among those with the fewest gaps, and their tracked poses

@@ -9,13 +9,19 @@ stated posture at a stated moment (Vicon's T- or A-pose at the start of the ROM,
 flat" static, OpenSim's Scale setup fixing ``subtalar``, ``mtp`` and ``lumbar_extension`` at 0 for the
 static pose), and the calibration takes those joint values as known there.
 
-Here that is a soft prior ``½ Σ (qₐ − rₐ)² / σ²`` on the named DOFs of one frame of the joint problem
-(:mod:`retarget.calibrate`). Where the markers do determine a DOF they outweigh it (σ of a few degrees
-is loose next to what 40 markers say); where they do not, it fixes the gauge. The report states, per
-DOF, how far the fitted frame sits from the stated posture, so a subject who did not hold it is seen.
+Here that is a soft prior on the frames where the posture is held (by default the still stretch the
+trial starts with): ``½ Σ (qₐ − rₐ)² / σ²`` on the named DOFs, and ``½ Σ ((R d)·ẑ)² / σ²`` for
+directions ``d`` in a joint's frame that are level in the posture (a flat foot's forward and sideways
+directions: that fixes the foot's pitch and roll without stating ankle angles, which depend on how
+the subject stands). Where the markers do determine a DOF they outweigh it (σ of a few degrees is
+loose next to what 40 markers say); where they do not, it fixes the gauge. Each held frame is its own
+row of the joint problem, so marker noise averages out of the zeros it fixes. The report states how
+far the fitted frames sit from the stated posture, so a subject who did not hold it is seen.
 
-Built-in rigs state theirs in their JSON (``calibration_posture``, degrees); the synthetic
-range-of-motion trial (:mod:`mocap.synth.rom`) starts in that posture, as a real one would.
+Built-in rigs state theirs in their JSON (``calibration_postures``, degrees; ``calibration_posture``
+names the default); the synthetic range-of-motion trial (:mod:`mocap.synth.rom`) starts in the
+``human`` rig's ``relaxed`` posture and its T- and A-pose trials are its ``T`` and ``A``, as real
+ones would be.
 """
 
 from __future__ import annotations

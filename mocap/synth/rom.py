@@ -1,6 +1,9 @@
 """A range-of-motion (calibration) sequence: every joint through most of its range, one at a time.
 
-Standing with both feet planted: the neck and head (flexion, side bend, twist), the arms (raise to
+It starts standing still for a second (time-scaled with the rest) in the ``human`` rig's ``relaxed``
+calibration posture: trunk upright, head level, arms relaxed at the sides, feet flat (what a
+calibration takes as known there, see ``retarget.calibration_posture``). Then, with both feet
+planted: the neck and head (flexion, side bend, twist), the arms (raise to
 the side and overhead, forward and back, horizontal flexion and extension, rotation, elbows with
 forearm rotation, wrists, shoulder shrugs), the trunk (forward and back bend, side bends, twist, with
 the pelvis tilting, shifting and turning). Then the weight goes onto one foot and the other leg goes
