@@ -146,15 +146,18 @@ def ik_tasks() -> list[str]:
 def run_ours(log) -> dict:
     from mocap.io import load
     from retarget.calibrate import CalibrationOptions, calibrate
+    from retarget.calibration_posture import rig_reference_posture
     from retarget.commands.calibrate import load_template
     from retarget.ik import MarkerIK
     from retarget.markersets import placement_sigma
 
     static = load(DATA / "subject01_static.trc")
     walk = load(DATA / "subject01_walk1.trc")
-    _, markers = load_template("human", "gait2354")
+    rig, markers = load_template("human", "gait2354")
+    posture = rig_reference_posture(rig.meta)  # what `retarget calibrate` assumes by default
     t0 = time.perf_counter()
-    result = calibrate(static, markers, options=CalibrationOptions(offset_prior=placement_sigma("gait2354")))
+    result = calibrate(static, markers, options=CalibrationOptions(offset_prior=placement_sigma("gait2354"),
+                                                                   reference_posture=posture))
     calib_seconds = time.perf_counter() - t0
     ik = MarkerIK(result.marker_set, log=log)  # built (and compiled, once per structure) outside the timing
     window = (walk.times >= WINDOW[0] - 1e-9) & (walk.times <= WINDOW[1] + 1e-9)
