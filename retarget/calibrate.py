@@ -41,9 +41,10 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.errors import SpecificationError
-from mocap.kinematics import point_jacobian
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.skeleton import Skeleton
+from retarget.calibrate_frames import estimate_uniform_scale, is_static, quiet_nan, select_frames
+from retarget.calibrate_poses import fit_poses, reseed_frames, track_trial
 from retarget.calibration_posture import ReferencePosture, choose_reference_frames, posture_cost, posture_report, posture_terms
 from retarget.calibrate_model import (
     CalibrationModel,
@@ -199,276 +200,6 @@ class CalibrationResult(NamedTuple):
     body_scales: np.ndarray
 
 
-# --- trial analysis ------------------------------------------------------------------------------
-def _centred(positions: np.ndarray) -> np.ndarray:
-    """Positions minus each frame's centroid of visible markers, ``(F, M, 3)`` (NaN stays NaN)."""
-    with _quiet_nan():
-        c = np.nanmean(positions, axis=1, keepdims=True) if positions.size else positions
-    return positions - c
-
-
-def is_static(positions: np.ndarray, *, threshold: float = 0.02) -> bool:
-    """True if the typical (median) marker moves relative to the others by less than ``threshold``
-    (m, standard deviation over time).
-
-    ``positions (F, M, 3)`` metres with NaN gaps. The centroid of each frame is removed first, so a
-    subject who sways but holds a posture still counts as static (measured on mocap.synth: T- and
-    A-poses with sway 6–7 mm, walk, squat and rom 80–130 mm).
-    """
-    if positions.shape[0] < 3:
-        return True
-    rel = _centred(positions)
-    ok = np.isfinite(rel[..., 0]).sum(axis=0) >= 3
-    if not ok.any():
-        return True
-    with _quiet_nan():
-        sd = np.sqrt(np.nansum(np.nanvar(rel[:, ok], axis=0), axis=-1))  # (M_ok,)
-    return bool(np.nanmedian(sd) < threshold)
-
-
-def select_frames(positions: np.ndarray, n: int, *, gap_slack: int | None = None,
-                  poses: np.ndarray | None = None, skeleton: Skeleton | None = None) -> np.ndarray:
-    """Choose ``n`` frames spread over the motion, preferring frames with the fewest gaps.
-
-    ``positions (F, M, 3)`` metres with NaN gaps. Candidates are the frames missing at most
-    ``min gaps + gap_slack`` markers (default: the slack that keeps at least ``3 n`` candidates, but
-    never more than a tenth of the markers). Among them, farthest-point sampling picks postures as
-    different from each other as possible: in joint space when ``poses (F, D)`` (a tracking of the
-    trial, NaN rows for frames not tracked) and their ``skeleton`` are given, each rotation DOF but the
-    root's scaled by its range over the trial (at least 10°), so every joint that moves gets its
-    extremes; otherwise on the centroid-relative marker configuration. Returns sorted frame indices.
-    """
-    M = positions.shape[1]
-    gaps = np.isnan(positions[..., 0]).sum(axis=1)
-    usable = gaps < M
-    if poses is not None:
-        usable &= np.isfinite(poses).all(axis=1)
-    if not usable.any():
-        raise SpecificationError("no frame of the trial has a visible marker")
-    g0 = int(gaps[usable].min())
-    if gap_slack is None:
-        gap_slack = 0
-        limit = max(1, M // 10)
-        while np.count_nonzero(usable & (gaps <= g0 + gap_slack)) < min(3 * n, int(usable.sum())) and gap_slack < limit:
-            gap_slack += 1
-    cand = np.flatnonzero(usable & (gaps <= g0 + gap_slack))
-    if cand.size <= n:
-        return cand
-    if poses is not None and skeleton is not None:
-        root = set(_root_dofs(skeleton).tolist())
-        cols = [i for i in range(skeleton.n_dofs) if skeleton.dof_is_rotation[i] and i not in root]
-        qc = poses[cand][:, cols]
-        feat = qc / np.maximum(np.ptp(qc, axis=0), np.radians(10.0))
-    else:
-        rel = _centred(positions[cand])  # (C, M, 3)
-        common = np.isfinite(rel[..., 0]).all(axis=0)
-        feat = (rel[:, common] if common.sum() >= 3 else np.nan_to_num(rel)).reshape(cand.size, -1)
-    # start at the posture nearest the mean (a typical frame), then the farthest from all chosen
-    start = int(np.argmin(np.linalg.norm(feat - feat.mean(axis=0), axis=1)))
-    chosen = [start]
-    dist = np.linalg.norm(feat - feat[start], axis=1)
-    while len(chosen) < n:
-        k = int(np.argmax(dist))
-        chosen.append(k)
-        dist = np.minimum(dist, np.linalg.norm(feat - feat[k], axis=1))
-    return np.sort(cand[chosen])
-
-
-def estimate_uniform_scale(positions: np.ndarray, marker_set: MarkerSet) -> float:
-    """Subject height over template height, from the vertical extent of the markers.
-
-    ``positions (F, M, 3)`` are the trial's samples of ``marker_set``'s markers (same order). The
-    template's extent is that of the same markers in its zero pose. Returns 1 if fewer than two markers
-    are ever seen.
-    """
-    model = marker_set.positions(marker_set.skeleton.zero_pose())[0]  # (M, 3)
-    seen = np.isfinite(positions[..., 2]).any(axis=0)
-    if seen.sum() < 2:
-        return 1.0
-    ext_model = np.ptp(model[seen, 2])
-    if ext_model < 1e-6:
-        return 1.0
-    z = positions[:, seen, 2]
-    with _quiet_nan():
-        ext = np.nanmax(z, axis=1) - np.nanmin(z, axis=1)
-    full = np.isfinite(z).sum(axis=1) >= max(2, int(0.8 * seen.sum()))
-    ext = ext[full] if full.any() else ext[np.isfinite(ext)]
-    return float(np.median(ext) / ext_model) if ext.size else 1.0
-
-
-# --- poses by damped least squares ---------------------------------------------------------------
-def _root_yaw_dof(skeleton: Skeleton) -> int | None:
-    """Index of the root rotation DOF closest to the world vertical, if any."""
-    best, score = None, 0.9
-    for r in skeleton.roots:
-        sl = skeleton.dof_slice(r)
-        R = skeleton.rest_rotations[r]
-        for i in range(sl.start, sl.stop):
-            if skeleton.dof_is_rotation[i]:
-                s = abs(float((R @ skeleton.dof_axis[i])[2]))
-                if s > score:
-                    best, score = i, s
-                    break
-    return best
-
-
-def _root_dofs(skeleton: Skeleton) -> np.ndarray:
-    return np.array([i for r in skeleton.roots for i in range(*skeleton.dof_slice(r).indices(skeleton.n_dofs))],
-                    dtype=int)
-
-
-def _lm(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, w: np.ndarray, y: np.ndarray,
-        q: np.ndarray, active: np.ndarray, iterations: int, pose_prior: float = 1e-4) -> tuple[np.ndarray, np.ndarray]:
-    """Levenberg–Marquardt on ``q (K, D)`` over the ``active`` DOFs; ``w (K, M)`` weights, ``y (K, M, 3)``.
-
-    Returns the poses and each frame's final weighted cost ``(K,)``. Limits are kept by clipping.
-    """
-    K = q.shape[0]
-    lam = np.full(K, 1e-2)
-    yz = np.nan_to_num(y)
-
-    def cost(qq):
-        x = point_jacobian(skeleton, qq, joints, offsets)[0]
-        return np.einsum("km,kmc->k", w, (x - yz) ** 2) + pose_prior * np.sum(qq[:, active] ** 2, axis=1)
-
-    c = cost(q)
-    A_idx = np.asarray(active)
-    for _ in range(iterations):
-        x, J = point_jacobian(skeleton, q, joints, offsets)  # (K, M, 3), (K, M, 3, D)
-        Ja = J[..., A_idx]
-        r = (yz - x) * np.sqrt(w)[..., None]
-        Jw = Ja * np.sqrt(w)[..., None, None]
-        Jf = Jw.reshape(K, -1, A_idx.size)
-        H = np.einsum("kra,krb->kab", Jf, Jf) + pose_prior * np.eye(A_idx.size)
-        g = np.einsum("kra,kr->ka", Jf, r.reshape(K, -1)) - pose_prior * q[:, A_idx]
-        diag = np.einsum("kaa->ka", H)
-        step = np.linalg.solve(H + lam[:, None, None] * (np.eye(A_idx.size) * (diag[:, None, :] + 1e-6)),
-                               g[..., None])[..., 0]
-        q_new = q.copy()
-        q_new[:, A_idx] += step
-        q_new = skeleton.clip_to_limits(q_new)
-        c_new = cost(q_new)
-        better = c_new < c
-        q[better] = q_new[better]
-        c[better] = c_new[better]
-        lam = np.where(better, lam * 0.3, lam * 10.0).clip(1e-7, 1e7)
-        if np.all(np.abs(step).max(axis=1) < 1e-7):
-            break
-    return q, c
-
-
-def fit_poses(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, weights: np.ndarray,
-              y: np.ndarray, *, iterations: int = 60, retry_rms: float = 0.01) -> np.ndarray:
-    """Poses ``q (K, D)`` fitting markers ``y (K, M, 3)`` (NaN gaps) by damped least squares.
-
-    ``joints (M,)``, ``offsets (M, 3)`` place the markers; ``weights (M,)``. The root is first placed
-    from four headings (the best kept), then every DOF is solved. A frame whose RMS residual stays
-    above ``retry_rms`` (m) and twice the median (a local minimum, typically an arm folded the wrong
-    way) is solved again from the poses of the frames that fit best (:func:`reseed_frames`). A small,
-    self-contained solver for the calibration's starting poses; ``retarget.ik`` is the production one.
-    """
-    K = y.shape[0]
-    vis = np.isfinite(y[..., 0])
-    w = vis * np.asarray(weights, float)[None]
-    q = skeleton.zero_pose(K)
-    root = _root_dofs(skeleton)
-    yaw = _root_yaw_dof(skeleton)
-    trans = [i for i in root if not skeleton.dof_is_rotation[i]]
-    best_q, best_c = None, None
-    for heading in ((0.0, 0.5 * np.pi, np.pi, -0.5 * np.pi) if yaw is not None else (0.0,)):
-        qq = q.copy()
-        if yaw is not None:
-            qq[:, yaw] = heading
-        xr = point_jacobian(skeleton, qq[:1], joints, offsets)[0][0]
-        for k in range(K):
-            if not vis[k].any():
-                continue
-            d = np.nanmean(y[k, vis[k]], axis=0) - xr[vis[k]].mean(axis=0)
-            for i in trans:
-                qq[k, i] += float(d @ skeleton.dof_axis[i])
-        qq, c = _lm(skeleton, joints, offsets, w, y, qq, root, 15)
-        if best_q is None:
-            best_q, best_c = qq, c
-        else:
-            better = c < best_c
-            best_q[better], best_c[better] = qq[better], c[better]
-    q, c = _lm(skeleton, joints, offsets, w, y, best_q, np.arange(skeleton.n_dofs), iterations)
-    q, _ = reseed_frames(skeleton, joints, offsets, w, y, q, c, iterations=iterations, retry_rms=retry_rms)
-    return q
-
-
-def reseed_frames(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, w: np.ndarray, y: np.ndarray,
-                  q: np.ndarray, cost: np.ndarray | None = None, *, iterations: int = 60, retry_rms: float = 0.01,
-                  n_seeds: int = 8) -> tuple[np.ndarray, np.ndarray]:
-    """Solve again the frames stuck in a local minimum, from the poses of the frames that fit.
-
-    A frame is stuck when its weighted RMS residual exceeds both ``retry_rms`` (m) and twice the median
-    over the frames. Its seeds are the ``n_seeds`` well-fitting frames of the most similar posture
-    (centroid-relative marker configuration), with the stuck frame's own root placement. ``w (K, M)``
-    are per-sample weights (0 at gaps). Returns the poses and the indices of the frames that improved.
-    """
-    if cost is None:
-        x = point_jacobian(skeleton, q, joints, offsets)[0]
-        cost = np.einsum("km,kmc->k", w, (x - np.nan_to_num(y)) ** 2)
-    cost = np.array(cost, dtype=float)
-    rms = np.sqrt(cost / np.maximum(w.sum(axis=1), 1e-12))
-    limit = max(retry_rms, 2.0 * float(np.median(rms)))
-    bad = np.flatnonzero(rms > limit)
-    good = np.flatnonzero(rms <= limit)
-    improved = []
-    if not (bad.size and good.size):
-        return q, np.array(improved, dtype=int)
-    q = q.copy()
-    vis = w > 0
-    rel = _centred(y)
-    root = _root_dofs(skeleton)
-    for k in bad:
-        common = vis[k][None] & vis[good]
-        d = np.sqrt(np.nansum(np.where(common[..., None], (rel[good] - rel[k]) ** 2, 0.0), axis=(1, 2))
-                    / np.maximum(common.sum(axis=1), 1))
-        seeds = good[np.argsort(d)[:n_seeds]]
-        trials = q[seeds].copy()
-        trials[:, root] = q[k, root]
-        n = len(seeds)
-        tq, tc = _lm(skeleton, joints, offsets, np.repeat(w[k:k + 1], n, 0), np.repeat(y[k:k + 1], n, 0), trials,
-                     np.arange(skeleton.n_dofs), iterations)
-        i = int(np.argmin(tc))
-        if tc[i] < 0.8 * cost[k]:
-            q[k] = tq[i]
-            improved.append(int(k))
-    return q, np.array(improved, dtype=int)
-
-
-def track_trial(marker_set: MarkerSet, trajectories: Trajectories, *, max_frames: int = 1500,
-                log: Callable[[str], None] | None = None) -> np.ndarray | None:
-    """Poses ``q (F, D)`` of the whole trial by ``retarget.ik``, tracking frame to frame.
-
-    Each frame starts from the previous one, which avoids the local minima a cold start can fall into
-    on a far-flung range-of-motion posture. Trials longer than ``max_frames`` are tracked at a reduced
-    rate; the rows of frames not tracked are NaN. ``trajectories`` must hold ``marker_set``'s markers
-    in its order. Returns None if ``retarget.ik`` is not importable or fails.
-    """
-    say = log or (lambda _msg: None)
-    try:
-        from retarget.ik import IKOptions, MarkerIK
-    except ImportError:
-        return None
-    try:
-        ik = MarkerIK(marker_set, options=IKOptions(), log=say)
-        F = trajectories.n_frames
-        stride = max(1, math.ceil(F / max_frames))
-        keep = np.arange(0, F, stride)
-        sub = Trajectories(trajectories.names, trajectories.positions[keep], trajectories.rate / stride)
-        q = np.full((F, marker_set.skeleton.n_dofs), np.nan)
-        q[keep] = np.asarray(ik.solve(sub).q, dtype=float)
-        if not np.all(np.isfinite(q[keep])):
-            return None
-        return q
-    except Exception as exc:  # noqa: BLE001 - the IK is another module's; never let it sink calibration
-        say(f"retarget.ik failed ({type(exc).__name__}: {exc}); using the built-in solver")
-        return None
-
-
 # --- the joint problem ---------------------------------------------------------------------------
 def _joint_problem(model: CalibrationModel, y: np.ndarray, w: np.ndarray, s_uniform: float,
                    offsets0: np.ndarray, opts: CalibrationOptions) -> JointProblem:
@@ -587,7 +318,7 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     tracked = None
     if opts.initial_poses in ("auto", "ik"):
         if median:
-            with _quiet_nan():
+            with quiet_nan():
                 Y_med = np.nanmedian(Y_all, axis=0)[None]
             tracked = track_trial(start_ms, Trajectories(names, Y_med, trajectories.rate), log=say)
         else:
@@ -596,7 +327,7 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
             warnings.append("retarget.ik is not available; starting poses from the built-in solver")
     ref_frames = None
     if median:
-        with _quiet_nan():
+        with quiet_nan():
             Y = np.nanmedian(Y_all, axis=0)[None]
         rows_src = np.array([0])
     else:
@@ -683,7 +414,7 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     # residuals at the frames used
     x = model.marker_positions(q, scale, offsets)
     err = np.linalg.norm(x - Y, axis=-1)  # (K, M) NaN at gaps
-    with _quiet_nan():
+    with quiet_nan():
         per_marker = np.sqrt(np.nanmean(err ** 2, axis=0))
         per_frame = np.sqrt(np.nanmean(err ** 2, axis=1))
         rms = float(np.sqrt(np.nanmean(err[vis] ** 2)))
@@ -798,21 +529,6 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
 
 
 # --- helpers for the report ---------------------------------------------------------------------
-class _quiet_nan:
-    """Silence numpy's 'mean of empty slice' RuntimeWarnings (all-NaN columns are expected: gaps)."""
-
-    def __enter__(self):
-        import warnings
-
-        self._cm = warnings.catch_warnings()
-        self._cm.__enter__()
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return self
-
-    def __exit__(self, *exc):
-        return self._cm.__exit__(*exc)
-
-
 def _names(items: Sequence[str], limit: int = 12) -> str:
     """A readable list: the first ``limit`` names, then how many in all."""
     items = list(items)
