@@ -70,6 +70,10 @@ __all__ = [
 ]
 
 
+#: Shortest still stretch at the start of a trial (s) that is taken as the calibration posture held.
+MIN_HOLD_SECONDS = 0.2
+
+
 @dataclass(frozen=True)
 class CalibrationOptions:
     """Settings of :func:`calibrate` (keyword-only; the defaults suit a human capture in metres).
@@ -326,6 +330,7 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
         if tracked is None and opts.initial_poses == "ik":
             warnings.append("retarget.ik is not available; starting poses from the built-in solver")
     ref_frames = None
+    posture = opts.reference_posture  # None below if the trial offers no frames where it is held
     if median:
         with quiet_nan():
             Y = np.nanmedian(Y_all, axis=0)[None]
@@ -335,13 +340,21 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
             frames = select_frames(Y_all, opts.n_frames, poses=tracked, skeleton=sk)
         Y = Y_all[frames]
         rows_src = frames
-        if opts.reference_posture is not None:
-            ref_frames = opts.reference_posture.frames
+        if posture is not None:
+            ref_frames = posture.frames
             if ref_frames is None:
                 ref_frames = choose_reference_frames(Y_all, trajectories.rate)
+                if ref_frames.size < max(3, round(MIN_HOLD_SECONDS * trajectories.rate)):
+                    warnings.append(
+                        f"the trial does not start standing still (still for {ref_frames.size} frame(s), "
+                        f"< {MIN_HOLD_SECONDS:g} s), so the calibration posture was not used; joints whose "
+                        "zero the markers cannot fix rest on the offset priors. Give the frames where the "
+                        "subject holds it (--reference-frames) or --posture none")
+                    posture = None
             elif max(ref_frames) >= trajectories.n_frames:
                 raise SpecificationError(f"reference posture frame {max(ref_frames)} is beyond the trial's "
                                          f"{trajectories.n_frames} frames")
+        if posture is not None:
             ref_frames = np.asarray(sorted(set(int(f) for f in ref_frames)), dtype=int)
             # every held frame is a row of its own: each adds its markers and the posture, so marker
             # noise averages out of the joint zeros the posture fixes (one median row pins them less)
@@ -376,12 +389,12 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     say(f"solving the joint problem: {K * sk.n_dofs} pose, {model.n_scales} length and {3 * M} offset unknowns")
     pb = _joint_problem(model, Y, W, s_uniform, marker_set.offsets, opts)
     ref_rows = None
-    if opts.reference_posture is not None:
+    if posture is not None:
         ref_rows = np.array([0]) if median else np.searchsorted(frames, ref_frames)
         ref_where = "the median posture" if median else f"frame(s) {_names([str(f) for f in ref_frames])}"
-        pb = pb._replace(posture=posture_terms(sk, opts.reference_posture, K, ref_rows))
-        say(f"reference posture at {ref_where}: {len(opts.reference_posture.values)} DOF(s) held near their "
-            f"stated values, {len(opts.reference_posture.level)} direction(s) level")
+        pb = pb._replace(posture=posture_terms(sk, posture, K, ref_rows))
+        say(f"reference posture at {ref_where}: {len(posture.values)} DOF(s) held near their "
+            f"stated values, {len(posture.level)} direction(s) level")
     theta0 = np.concatenate([np.full(model.n_scales, s_uniform), (marker_set.offsets * s_uniform).ravel()])
     solve = solve_joint_ipopt if opts.solver == "ipopt" else solve_joint
     first = {"max_iter": min(15, opts.max_iter)} | ({} if opts.solver == "ipopt" else {"tol": 1e-4})
@@ -482,7 +495,7 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
                             f"{opts.undetermined_tol * 1e3:g} mm), held by the priors: {_names(und_off)}")
     posture_section = None
     if ref_rows is not None:
-        posture_section = posture_report(sk, opts.reference_posture, q[ref_rows],
+        posture_section = posture_report(sk, posture, q[ref_rows],
                                          "median posture" if median else [int(f) for f in ref_frames])
         posture_section["offsets_fixed_by_posture"] = by_posture
         if posture_section["max_deviation_deg"] > 3 * posture_section["sigma_deg"]:

@@ -193,6 +193,17 @@ def test_a_subject_not_in_the_posture_is_warned_about():
     assert any("not in the stated reference posture" in w for w in res.warnings)
 
 
+def test_a_trial_that_does_not_start_still_does_not_get_the_posture():
+    from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
+
+    walk, _ = synthesize(CaptureSpec(motion=MotionSpec("walk", seconds=3.0, rate=60.0),
+                                     artifacts=ArtifactSpec(noise_mm=1.0)), rng=8)
+    res = calibrate(walk, RIG.markers, options=CalibrationOptions(n_frames=20,
+                                                                  reference_posture=rig_reference_posture(RIG.meta)))
+    assert res.report["reference_posture"] is None
+    assert any("does not start standing still" in w for w in res.warnings)
+
+
 # --- the command line -----------------------------------------------------------------------------------
 def test_cli_posture_options(tmp_path, capsys):
     from mocap.io import save
