@@ -55,8 +55,7 @@ class ReferencePosture:
     frames : tuple of int or None
         The trial frames where it is held; ``None``: the steadiest, best-seen frames of the still
         stretch the trial starts with (:func:`choose_reference_frames`; several, so that marker noise
-        averages out).
-        Ignored for a static trial (its median posture).
+        averages out). Ignored for a static trial (its median posture).
     description : str
         What the subject was asked to do, for the report.
     level : tuple of (str, (3,) direction)

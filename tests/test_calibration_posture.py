@@ -117,6 +117,11 @@ def test_the_human_rig_states_its_postures_and_unknown_names_are_errors():
     with pytest.raises(SpecificationError, match="relaxed, T, A"):
         rig_reference_posture(RIG.meta, "sitting")
     assert rig_reference_posture(load_rig("game").meta) is None
+    again = ReferencePosture.from_dict(relaxed.to_dict())
+    assert again.level == relaxed.level and again.sigma == pytest.approx(relaxed.sigma)
+    np.testing.assert_allclose([v for _, v in again.values], [v for _, v in relaxed.values], atol=1e-15)
+    with pytest.raises(SpecificationError, match="degres"):
+        ReferencePosture.from_dict({"degres": {}})
     with pytest.raises(SpecificationError, match="knee_x"):
         ReferencePosture.from_degrees({"knee_x": 0}).indices(SK)
 
