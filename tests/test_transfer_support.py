@@ -20,7 +20,6 @@ REAL_BVH = sorted(p.name for p in REAL_BVH_DIR.glob("*.bvh")) if REAL_BVH_DIR.is
 BVH_UNITS = {"cmu_12_01_walk_cgspeed.bvh": 0.05644}
 
 
-
 def synth_motion(name: str, *, seconds: float = 2.0, rate: float = 50.0, seed: int = 0
                  ) -> tuple[Motion, dict[str, np.ndarray]]:
     """A :mod:`mocap.synth` motion of the ``human`` rig as it is, and its truth contacts by sole site."""
