@@ -44,8 +44,6 @@ from mocap.errors import SpecificationError
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.skeleton import Skeleton
 from retarget.calibrate_frames import estimate_uniform_scale, is_static, quiet_nan, select_frames
-from retarget.calibrate_poses import fit_poses, reseed_frames, track_trial
-from retarget.calibration_posture import ReferencePosture, choose_reference_frames, posture_cost, posture_report, posture_terms
 from retarget.calibrate_model import (
     CalibrationModel,
     JointProblem,
@@ -53,6 +51,15 @@ from retarget.calibrate_model import (
     shape_information,
     solve_joint,
     solve_joint_ipopt,
+)
+from retarget.calibrate_poses import fit_poses, reseed_frames, track_trial
+from retarget.calibration_posture import (
+    ReferencePosture,
+    choose_reference_frames,
+    posture_cost,
+    posture_report,
+    posture_terms,
+    still_start,
 )
 
 __all__ = [
@@ -338,19 +345,19 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     else:
         if opts.frames is None:
             frames = select_frames(Y_all, opts.n_frames, poses=tracked, skeleton=sk)
-        Y = Y_all[frames]
-        rows_src = frames
         if posture is not None:
             ref_frames = posture.frames
             if ref_frames is None:
-                ref_frames = choose_reference_frames(Y_all, trajectories.rate)
-                if ref_frames.size < max(3, round(MIN_HOLD_SECONDS * trajectories.rate)):
+                start, stop = still_start(Y_all, trajectories.rate)
+                if (stop - start) / trajectories.rate < MIN_HOLD_SECONDS:
                     warnings.append(
-                        f"the trial does not start standing still (still for {ref_frames.size} frame(s), "
+                        f"the trial does not start standing still (still for {stop - start} frame(s), "
                         f"< {MIN_HOLD_SECONDS:g} s), so the calibration posture was not used; joints whose "
                         "zero the markers cannot fix rest on the offset priors. Give the frames where the "
                         "subject holds it (--reference-frames) or --posture none")
                     posture = None
+                else:
+                    ref_frames = choose_reference_frames(Y_all, trajectories.rate)
             elif max(ref_frames) >= trajectories.n_frames:
                 raise SpecificationError(f"reference posture frame {max(ref_frames)} is beyond the trial's "
                                          f"{trajectories.n_frames} frames")
@@ -359,8 +366,8 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
             # every held frame is a row of its own: each adds its markers and the posture, so marker
             # noise averages out of the joint zeros the posture fixes (one median row pins them less)
             frames = np.union1d(frames, ref_frames).astype(int)
-            Y = Y_all[frames]
-            rows_src = frames
+        Y = Y_all[frames]
+        rows_src = frames
     K, M = Y.shape[:2]
     vis = np.isfinite(Y[..., 0])
     W = vis * wm[None]

@@ -39,7 +39,8 @@ from mocap.kinematics import forward_kinematics_full
 from mocap.skeleton import Skeleton
 
 __all__ = ["PostureTerms", "ReferencePosture", "choose_reference_frames", "level_residuals", "parse_frames",
-           "posture_cost", "posture_cost_sx", "posture_report", "posture_terms", "rig_reference_posture"]
+           "posture_cost", "posture_cost_sx", "posture_report", "posture_terms", "rig_reference_posture",
+           "still_start"]
 
 
 @dataclass(frozen=True)
@@ -175,20 +176,18 @@ def parse_frames(text: str) -> tuple[int, ...]:
     return frames
 
 
-def choose_reference_frames(positions: np.ndarray, rate: float, *, usable: np.ndarray | None = None,
-                            seconds: float = 1.0, count: int = 30, drift: float = 0.015) -> np.ndarray:
-    """Up to ``count`` frames of the still stretch the trial starts with.
+def still_start(positions: np.ndarray, rate: float, *, usable: np.ndarray | None = None,
+                seconds: float = 1.0, drift: float = 0.015) -> tuple[int, int]:
+    """``(start, stop)`` frames of the still stretch the trial starts with (``stop`` exclusive).
 
     ``positions (F, M, 3)`` metres with NaN gaps; ``usable (F,)`` marks frames that may be chosen.
     The stretch runs from the first usable frame for at most ``seconds``, and ends where the markers
     have moved more than ``drift`` (mean over the markers seen in both frames) from where they were
     at its start: postural sway stays inside it, the first movement of the trial does not (a pose
-    held later in the trial is not the stated posture, however still). Among its frames with the
-    fewest gaps, the ``count`` steadiest (mean marker speed over neighbouring frames). Returns sorted
-    frame indices.
+    held later in the trial is not the stated posture, however still).
     """
     F = positions.shape[0]
-    ok = np.ones(F, dtype=bool) if usable is None else np.asarray(usable, dtype=bool).copy()
+    ok = np.ones(F, dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     first = np.flatnonzero(ok & np.isfinite(positions[..., 0]).any(axis=1))
     if first.size == 0:
         raise SpecificationError("no frame of the trial can serve as the reference posture")
@@ -198,7 +197,17 @@ def choose_reference_frames(positions: np.ndarray, rate: float, *, usable: np.nd
         moved = np.linalg.norm(positions[f0:stop] - positions[f0], axis=-1)  # (n, M)
     mean_moved = np.array([np.nanmean(m) if np.isfinite(m).any() else 0.0 for m in moved])
     away = np.flatnonzero(mean_moved > drift)
-    stop = f0 + (int(away[0]) if away.size else stop - f0)
+    return f0, (f0 + int(away[0]) if away.size else stop)
+
+
+def choose_reference_frames(positions: np.ndarray, rate: float, *, usable: np.ndarray | None = None,
+                            seconds: float = 1.0, count: int = 30, drift: float = 0.015) -> np.ndarray:
+    """Up to ``count`` frames of the still stretch the trial starts with (:func:`still_start`): among
+    its frames with the fewest gaps, the steadiest (mean marker speed over neighbouring frames).
+    Returns sorted frame indices."""
+    F = positions.shape[0]
+    f0, stop = still_start(positions, rate, usable=usable, seconds=seconds, drift=drift)
+    ok = np.ones(F, dtype=bool) if usable is None else np.asarray(usable, dtype=bool)
     cand = np.flatnonzero(ok[f0:stop]) + f0
     gaps = np.isnan(positions[cand, :, 0]).sum(axis=1)
     cand = cand[gaps == gaps.min()]

@@ -209,6 +209,24 @@ def test_a_trial_that_does_not_start_still_does_not_get_the_posture():
     assert any("does not start standing still" in w for w in res.warnings)
 
 
+def test_a_high_rate_trial_that_starts_still_gets_the_posture():
+    """At 240 Hz a 0.5 s hold is 120 frames: the hold is judged by its length, not by how many of its
+    frames are chosen (30)."""
+    from test_calibrate import random_poses
+
+    rng = np.random.default_rng(9)
+    q = random_poses(SK, rng, 720)
+    idx, val = rig_reference_posture(RIG.meta).indices(SK)
+    q[:120] = q[120]
+    q[:120, idx] = val
+    tr = Trajectories(RIG.markers.names, RIG.markers.positions(q) + rng.normal(0, 0.001, (720, 41, 3)), 240.0)
+    res = calibrate(tr, RIG.markers, options=CalibrationOptions(n_frames=20,
+                                                                reference_posture=rig_reference_posture(RIG.meta)))
+    assert res.report["reference_posture"] is not None
+    assert max(res.report["reference_posture"]["frames"]) < 125
+    assert not any("does not start standing still" in w for w in res.warnings)
+
+
 # --- the command line -----------------------------------------------------------------------------------
 def test_cli_posture_options(tmp_path, capsys):
     from mocap.io import save
