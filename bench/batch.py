@@ -15,7 +15,7 @@ from pathlib import Path
 
 from mocap.io import save
 from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
-from retarget.batch import discover_clips, run_batch
+from retarget.pipeline.batch import discover_clips, run_batch
 
 STEPS = ("fit", "transfer", "keys")
 

@@ -45,7 +45,7 @@ VARIANTS = {
                    "nlp_options": {"jit": True, "compiler": "shell",
                                    "jit_options": {"flags": ["-O1"], "verbose": False}}}),
     "sqp": ("sqpmethod + qrqp, Gauss-Newton hess_lag, 1 pass", {"method": "sqp", "passes": 1}),
-    "dls": ("textbook damped least squares (numpy, retarget.dls), warm-started, 1 pass", None),
+    "dls": ("textbook damped least squares (numpy, retarget.ik.dls), warm-started, 1 pass", None),
 }
 DEFAULT_VARIANTS = "lm,lm-1pass,lm-huber,lm-vm,ipopt,ipopt-warm,ipopt-jit,sqp,dls"
 
@@ -91,7 +91,7 @@ def run_variant(name: str, sk, ms, q_true, tr) -> dict:
     _, kw = VARIANTS[name]
     F = tr.n_frames
     if kw is None:  # the DLS reference: frame by frame from the previous solution (first: rigid fit)
-        from retarget.dls import solve_points
+        from retarget.ik.dls import solve_points
 
         start = MarkerIK(ms, options=IKOptions(passes=1))
         t0, c0 = time.perf_counter(), time.process_time()

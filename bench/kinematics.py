@@ -12,7 +12,11 @@ import time
 import numpy as np
 
 from mocap import load_rig
-from mocap.kinematics import forward_kinematics, forward_kinematics_matrix_stack, point_jacobian
+from mocap.kinematics import (
+    forward_kinematics,
+    forward_kinematics_matrix_stack,
+    point_jacobian,
+)
 
 
 def rate(fn, frames: int, repeat: int) -> float:

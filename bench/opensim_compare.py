@@ -145,11 +145,11 @@ def ik_tasks() -> list[str]:
 
 def run_ours(log) -> dict:
     from mocap.io import load
-    from retarget.calibrate import CalibrationOptions, calibrate
-    from retarget.calibration_posture import rig_reference_posture
-    from retarget.commands.calibrate import load_template
+    from mocap.markersets import placement_sigma
+    from retarget.calibration import CalibrationOptions, calibrate
+    from retarget.calibration.posture import rig_reference_posture
     from retarget.ik import MarkerIK
-    from retarget.markersets import placement_sigma
+    from retarget.pipeline.resolve import load_template
 
     static = load(DATA / "subject01_static.trc")
     walk = load(DATA / "subject01_walk1.trc")

@@ -24,7 +24,7 @@ from mocap.kinematics import forward_kinematics
 from mocap.motion import Motion
 from mocap.rigs import load_rig, rig_from_dict
 from mocap.synth import MotionSpec, make_motion
-from retarget.transfer import TransferOptions, transfer
+from retarget.motion_transfer import TransferOptions, transfer
 
 REAL = Path(__file__).resolve().parent.parent / "tests" / "data" / "real" / "bvh"
 UNITS = {"cmu_12_01_walk_cgspeed.bvh": 0.05644}

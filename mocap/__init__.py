@@ -13,13 +13,13 @@ from mocap.rigs import RIG_NAMES, Rig, load_rig
 from mocap.skeleton import Dof, Skeleton
 
 __all__ = [
+    "RIG_NAMES",
     "Dof",
     "FormatError",
     "MarkerSet",
     "MarkerSpec",
     "MocapError",
     "Motion",
-    "RIG_NAMES",
     "Rig",
     "Skeleton",
     "SpecificationError",

@@ -8,7 +8,7 @@ import tempfile
 from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_path", "atomic_write_bytes", "atomic_write_text", "TEMP_PREFIX"]
+__all__ = ["TEMP_PREFIX", "atomic_path", "atomic_write_bytes", "atomic_write_text"]
 
 #: Temporary outputs start with this prefix, so a resumed batch can find and delete leftovers.
 TEMP_PREFIX = ".tmp-"

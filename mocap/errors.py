@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["MocapError", "FormatError", "SpecificationError"]
+__all__ = ["FormatError", "MocapError", "SpecificationError"]
 
 
 class MocapError(Exception):

@@ -21,13 +21,15 @@ from mocap.skeleton import Skeleton
 
 __all__ = [
     "FKResult",
+    "attached_point_positions",
     "forward_kinematics",
     "forward_kinematics_full",
     "forward_kinematics_matrix_stack",
     "joint_positions",
-    "attached_point_positions",
-    "point_jacobian",
     "local_transforms",
+    "point_jacobian",
+    "rest_pose",
+    "rest_transforms",
 ]
 
 
@@ -80,7 +82,7 @@ def forward_kinematics_full(skeleton: Skeleton, q: np.ndarray) -> FKResult:
             parent_R, parent_t = None, None
         # translation part, in the parent frame
         t_local = np.broadcast_to(skeleton.offsets[j], (F, 3)).copy()
-        for k, d in enumerate(dofs):
+        for k, _d in enumerate(dofs):
             if not rot[d0 + k]:
                 t_local += q[:, d0 + k, None] * skeleton.dof_axis[d0 + k]
         if parent_R is None:
@@ -89,7 +91,7 @@ def forward_kinematics_full(skeleton: Skeleton, q: np.ndarray) -> FKResult:
         else:
             origin = np.einsum("fab,fb->fa", parent_R, t_local) + parent_t
             R = parent_R @ skeleton.rest_rotations[j]
-        for k, d in enumerate(dofs):
+        for k, _d in enumerate(dofs):
             i = d0 + k
             if rot[i]:
                 axis_w[:, i] = R @ skeleton.dof_axis[i]
@@ -118,6 +120,18 @@ def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
 def joint_positions(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
     """World position of every joint origin: ``(F, J, 3)`` metres (``(J, 3)`` for ``q (D,)``)."""
     return forward_kinematics(skeleton, q)[..., :3, 3]
+
+
+def rest_transforms(skeleton: Skeleton) -> np.ndarray:
+    """``world_T_joint (J, 4, 4)`` of the rest pose: every DOF at 0 (at its bound where 0 is outside)."""
+    return forward_kinematics(skeleton, skeleton.zero_pose(1))[0]
+
+
+def rest_pose(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
+    """World positions ``(J, 3)`` metres and orientations ``(J, 3, 3)`` of the rest pose (see
+    :func:`rest_transforms`)."""
+    T = rest_transforms(skeleton)
+    return T[:, :3, 3].copy(), T[:, :3, :3].copy()
 
 
 def attached_point_positions(world_T_joint: np.ndarray, point_joints: np.ndarray,

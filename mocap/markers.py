@@ -8,9 +8,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.skeleton import Skeleton
 
-__all__ = ["Trajectories", "MarkerSet", "MarkerSpec", "unique_names"]
+__all__ = ["MarkerSet", "MarkerSpec", "Trajectories", "unique_names"]
 
 
 def unique_names(names: Sequence[str]) -> tuple[str, ...]:
@@ -104,13 +105,13 @@ class Trajectories:
         except ValueError:
             raise SpecificationError(f"no marker {name!r}; markers: {', '.join(self.names)}") from None
 
-    def select(self, names: Sequence[str]) -> "Trajectories":
+    def select(self, names: Sequence[str]) -> Trajectories:
         idx = [self.index(n) for n in names]
         return Trajectories(tuple(names), self.positions[:, idx], self.rate, self.source_units,
                             self.source_up, tuple(self.source_names[i] for i in idx), self.first_frame,
                             dict(self.meta))
 
-    def frames(self, sl: slice) -> "Trajectories":
+    def frames(self, sl: slice) -> Trajectories:
         return Trajectories(self.names, self.positions[sl], self.rate, self.source_units, self.source_up,
                             self.source_names, self.first_frame, dict(self.meta))
 
@@ -175,19 +176,17 @@ class MarkerSet:
     def n_markers(self) -> int:
         return len(self.markers)
 
-    def with_offsets(self, offsets: np.ndarray) -> "MarkerSet":
+    def with_offsets(self, offsets: np.ndarray) -> MarkerSet:
         offsets = np.asarray(offsets, dtype=float)
         return MarkerSet(self.skeleton, tuple(
             MarkerSpec(m.name, m.joint, tuple(o), m.weight) for m, o in zip(self.markers, offsets)))
 
-    def on_skeleton(self, skeleton: Skeleton) -> "MarkerSet":
+    def on_skeleton(self, skeleton: Skeleton) -> MarkerSet:
         """The same markers on another skeleton with the same joint names (e.g. a scaled subject)."""
         return MarkerSet(skeleton, self.markers)
 
     def positions(self, q: np.ndarray) -> np.ndarray:
         """Model marker positions ``(F, M, 3)`` metres for poses ``q (F, D)``."""
-        from mocap.kinematics import attached_point_positions, forward_kinematics
-
         T = forward_kinematics(self.skeleton, np.atleast_2d(q))
         return attached_point_positions(T, self.joints, self.offsets)
 

@@ -7,6 +7,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.interpolation import resample_q
+from mocap.kinematics import forward_kinematics
 from mocap.skeleton import Skeleton
 
 __all__ = ["Motion"]
@@ -55,24 +57,20 @@ class Motion:
 
     def world_transforms(self) -> np.ndarray:
         """``world_T_joint (F, J, 4, 4)``."""
-        from mocap.kinematics import forward_kinematics
-
         return forward_kinematics(self.skeleton, self.q)
 
     def joint_positions(self) -> np.ndarray:
         """``(F, J, 3)`` metres."""
         return self.world_transforms()[..., :3, 3]
 
-    def frames(self, sl: slice) -> "Motion":
+    def frames(self, sl: slice) -> Motion:
         return Motion(self.skeleton, self.q[sl], self.rate, dict(self.meta))
 
-    def with_q(self, q: np.ndarray) -> "Motion":
+    def with_q(self, q: np.ndarray) -> Motion:
         return Motion(self.skeleton, q, self.rate, dict(self.meta))
 
-    def resampled(self, rate: float) -> "Motion":
+    def resampled(self, rate: float) -> Motion:
         """Resample to ``rate`` Hz: rotations by slerp per joint, translations linearly."""
-        from mocap.interpolation import resample_q
-
         if rate <= 0:
             raise SpecificationError(f"rate must be positive, got {rate}")
         n = int(np.floor(self.duration * rate + 1e-9)) + 1

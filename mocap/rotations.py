@@ -9,12 +9,18 @@ from __future__ import annotations
 import numpy as np
 
 __all__ = [
-    "matrix_from_axis_angle",
-    "skew",
     "AXIS_VECTORS",
-    "matrix_from_euler",
     "euler_from_matrix",
+    "matrix_from_axes_angles",
+    "matrix_from_axis_angle",
+    "matrix_from_euler",
+    "skew",
+    "tait_bryan_angles",
+    "wrap_angle",
 ]
+
+#: Below this cosine of the middle angle a three-axis decomposition is at gimbal lock.
+_LOCK_TOL = 1e-9
 
 #: Unit vectors for the channel letters of BVH and of the rig files.
 AXIS_VECTORS = {
@@ -70,6 +76,7 @@ def matrix_from_euler(order: str, angles: np.ndarray) -> np.ndarray:
 
 def euler_from_matrix(order: str, matrix: np.ndarray) -> np.ndarray:
     """Inverse of :func:`matrix_from_euler` for three distinct axes; ``(..., 3, 3) -> (..., 3)`` radians."""
+    # scipy is imported on use: it costs a few tenths of a second of every command's start-up
     from scipy.spatial.transform import Rotation
 
     order = order.upper()
@@ -80,3 +87,72 @@ def euler_from_matrix(order: str, matrix: np.ndarray) -> np.ndarray:
     # Upper-case letters make scipy use intrinsic rotations, matching R(a0) R(a1) R(a2).
     angles = Rotation.from_matrix(flat).as_euler(order)
     return angles.reshape(m.shape[:-2] + (3,))
+
+
+def wrap_angle(a: np.ndarray) -> np.ndarray:
+    """Angles wrapped into ``[−π, π)`` radians."""
+    return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
+
+
+def matrix_from_axes_angles(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+    """Product ``R(a₁, θ₁) R(a₂, θ₂) …`` of rotations about ordered axes (a joint's rotation DOFs).
+
+    Parameters
+    ----------
+    axes : ndarray (K, 3), unit vectors, in the order the rotations are applied (outermost first)
+    angles : ndarray (..., K), radians
+
+    Returns
+    -------
+    ndarray (..., 3, 3); the identity for ``K = 0``
+    """
+    axes = np.asarray(axes, dtype=float).reshape(-1, 3)
+    angles = np.asarray(angles, dtype=float)
+    out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3)).copy()
+    for k in range(axes.shape[0]):
+        out = out @ matrix_from_axis_angle(axes[k], angles[..., k])
+    return out
+
+
+def tait_bryan_angles(axes: np.ndarray, R: np.ndarray, *, first_at_lock: np.ndarray | float = 0.0
+                      ) -> np.ndarray:
+    """Both solutions θ of ``R(a₁, θ₁) R(a₂, θ₂) R(a₃, θ₃) = R`` for three orthonormal axes.
+
+    The one decomposition of a rotation into angles about a joint's ordered axes, used wherever a
+    rotation becomes DOF values (interpolation, retargeting, the IK's root initialisation). With
+    ``B = s·[a₁ a₂ a₃]`` (columns, ``s = ±1`` so that ``det B = +1``) and ``M = Bᵀ R B =
+    R_x(sθ₁) R_y(sθ₂) R_z(sθ₃)``: ``sθ₂ = atan2(M₀₂, ±√(M₁₂² + M₂₂²))``, ``sθ₁ = atan2(−M₁₂, M₂₂)``
+    (+π on the second branch) and ``sθ₃`` from ``(R_x R_y)ᵀ M``. At gimbal lock (``cos θ₂ = 0``) only
+    ``θ₁ ± θ₃`` is determined: ``θ₁`` is then ``first_at_lock``. Exact: both reproduce ``R`` to rounding.
+
+    Parameters
+    ----------
+    axes : ndarray (..., 3, 3), rows ``a₁, a₂, a₃``, mutually orthogonal unit vectors (either handedness)
+    R : ndarray (..., 3, 3), rotation matrices
+    first_at_lock : ndarray (...) or float, radians, ``θ₁`` where the decomposition is locked
+
+    Returns
+    -------
+    ndarray (..., 2, 3) radians, each angle within ``[−π, π]``: the branch with ``|θ₂| ≤ π/2`` first
+    """
+    axes = np.asarray(axes, dtype=float)
+    R = np.asarray(R, dtype=float)
+    B = np.swapaxes(axes, -1, -2)
+    s = np.where(np.linalg.det(B) < 0.0, -1.0, 1.0)
+    B = B * s[..., None, None]
+    M = np.swapaxes(B, -1, -2) @ R @ B
+    lock_value = s * np.asarray(first_at_lock, dtype=float)
+    cb = np.hypot(M[..., 1, 2], M[..., 2, 2])
+    locked = cb < _LOCK_TOL
+    out = []
+    for branch in (0, 1):
+        b = np.arctan2(M[..., 0, 2], cb if branch == 0 else -cb)
+        a = np.arctan2(-M[..., 1, 2], M[..., 2, 2]) + (np.pi if branch else 0.0)
+        a = np.where(locked, lock_value, a)
+        ca, sa, cbb, sb = np.cos(a), np.sin(a), np.cos(b), np.sin(b)
+        # N = (R_x(a) R_y(b))ᵀ M = R_z(c): c = atan2(N₁₀, N₀₀)
+        n00 = cbb * M[..., 0, 0] + sa * sb * M[..., 1, 0] - ca * sb * M[..., 2, 0]
+        n10 = ca * M[..., 1, 0] + sa * M[..., 2, 0]
+        c = np.arctan2(n10, n00)
+        out.append(np.stack([wrap_angle(a) if branch else a, b, c], -1))
+    return s[..., None, None] * np.stack(out, -2)

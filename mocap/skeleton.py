@@ -14,18 +14,13 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from mocap.arrays import frozen_array
 from mocap.errors import SpecificationError
 
-__all__ = ["Dof", "Skeleton", "ROTATION", "TRANSLATION"]
+__all__ = ["ROTATION", "TRANSLATION", "Dof", "Skeleton"]
 
 ROTATION = "rotation"
 TRANSLATION = "translation"
-
-
-def _frozen(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float, copy=True)
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True)
@@ -171,19 +166,19 @@ class Skeleton:
         set_(self, "joint_names", names)
         parents.flags.writeable = False
         set_(self, "parents", parents)
-        set_(self, "offsets", _frozen(offsets))
-        set_(self, "rest_rotations", _frozen(rest))
+        set_(self, "offsets", frozen_array(offsets))
+        set_(self, "rest_rotations", frozen_array(rest))
         set_(self, "joint_dofs", joint_dofs)
         set_(self, "dofs", tuple(dofs))
         dj = np.array(dof_joint, dtype=np.int64)
         dj.flags.writeable = False
         set_(self, "dof_joint", dj)
-        set_(self, "dof_axis", _frozen(np.array([d.axis for d in dofs], dtype=float).reshape(-1, 3)))
+        set_(self, "dof_axis", frozen_array(np.array([d.axis for d in dofs], dtype=float).reshape(-1, 3)))
         rot = np.array([d.kind == ROTATION for d in dofs], dtype=bool)
         rot.flags.writeable = False
         set_(self, "dof_is_rotation", rot)
-        set_(self, "lower", _frozen(np.array([d.lower for d in dofs], dtype=float)))
-        set_(self, "upper", _frozen(np.array([d.upper for d in dofs], dtype=float)))
+        set_(self, "lower", frozen_array(np.array([d.lower for d in dofs], dtype=float)))
+        set_(self, "upper", frozen_array(np.array([d.upper for d in dofs], dtype=float)))
         set_(self, "ancestors", anc)
 
     # --- construction -------------------------------------------------------------------------
@@ -193,7 +188,7 @@ class Skeleton:
         joints: Iterable[tuple[str, str | None, Sequence[float], np.ndarray | None, Sequence[Dof]]],
         *,
         name: str = "skeleton",
-    ) -> "Skeleton":
+    ) -> Skeleton:
         """Build from ``(name, parent_name or None, offset, rest_rotation or None, dofs)`` in any order.
 
         Sorts the joints topologically; raises :class:`SpecificationError` on unknown parents and cycles.
@@ -309,11 +304,11 @@ class Skeleton:
         return lengths
 
     # --- derived skeletons ---------------------------------------------------------------------
-    def with_offsets(self, offsets: np.ndarray, *, name: str | None = None) -> "Skeleton":
+    def with_offsets(self, offsets: np.ndarray, *, name: str | None = None) -> Skeleton:
         return Skeleton(self.joint_names, self.parents, offsets, self.rest_rotations, self.joint_dofs,
                         name=self.name if name is None else name)
 
-    def scaled(self, factors: float | np.ndarray) -> "Skeleton":
+    def scaled(self, factors: float | np.ndarray) -> Skeleton:
         """Scale each joint's offset from its parent by ``factors`` (scalar or ``(J,)``).
 
         A factor scales the segment that *ends* at that joint (the offset of the joint in its

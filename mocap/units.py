@@ -6,7 +6,7 @@ import numpy as np
 
 from mocap.errors import SpecificationError
 
-__all__ = ["METRES_PER_UNIT", "metres_per_unit", "ZUP_FROM_YUP", "YUP_FROM_ZUP", "zup_from_up", "UP_AXES"]
+__all__ = ["METRES_PER_UNIT", "UP_AXES", "YUP_FROM_ZUP", "ZUP_FROM_YUP", "metres_per_unit", "zup_from_up"]
 
 #: How many metres one file unit is.
 METRES_PER_UNIT = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "dm": 0.1, "in": 0.0254, "ft": 0.3048,

@@ -23,37 +23,121 @@ from render.drawlist import Batch, DrawList, LineSet
 from render.errors import EGL_PACKAGES, GLContextError, RenderError, VideoError
 from render.examples import Car, RobotArmScene, SkeletonScene, demo_walk, robot_arm_pose
 from render.follow import follow_poses, smooth_path
-from render.geometry import Mesh, arrow, box, capsule, cylinder, grid_lines, plane, sphere
+from render.geometry import (
+    Mesh,
+    arrow,
+    box,
+    capsule,
+    cylinder,
+    grid_lines,
+    plane,
+    sphere,
+)
 from render.gl import FrameStats, Renderer, View, gl_context
 from render.ground import Ground
 from render.hud import draw_text, hud_lines
 from render.joint_tree import JointTree, local_from_world, world_from_local
 from render.light import DirectionalLight
 from render.material import Material
-from render.scene import AttributeStack, Camera, Drawable, Group, Light, Lines, MatrixStack, Node, Transform, collect
+from render.scene import (
+    AttributeStack,
+    Camera,
+    Drawable,
+    Group,
+    Light,
+    Lines,
+    MatrixStack,
+    Node,
+    Transform,
+    collect,
+)
 from render.table import SymbolRow, SymbolTable, table_drawlist, table_to_scene
-from render.video import VideoWriter, contact_sheet, load_png, read_video_info, save_png, write_video
+from render.video import (
+    VideoWriter,
+    contact_sheet,
+    load_png,
+    read_video_info,
+    save_png,
+    write_video,
+)
 from render.views import MarkerStyle, MarkerView, SkeletonStyle, SkeletonView, TrailView
 
 __all__ = [
-    # scene graph and symbol table
-    "Node", "Group", "Transform", "Drawable", "Lines", "Camera", "Light", "MatrixStack", "AttributeStack",
-    "collect", "SymbolRow", "SymbolTable", "table_drawlist", "table_to_scene",
-    "JointTree", "local_from_world", "world_from_local",
-    # geometry, materials, drawing
-    "Mesh", "sphere", "capsule", "cylinder", "box", "plane", "arrow", "grid_lines",
-    "Material", "DirectionalLight", "Ground", "Batch", "DrawList", "LineSet",
-    "Renderer", "View", "FrameStats", "gl_context",
-    # cameras
-    "Intrinsics", "PinholeCamera", "projection_from_intrinsics", "follow_poses", "smooth_path",
-    # mocap views and clips
-    "SkeletonStyle", "SkeletonView", "MarkerStyle", "MarkerView", "TrailView",
-    "ResidualColors", "residual_colors", "marker_residuals", "marker_rms",
-    "Panel", "ClipSpec", "ClipRenderer", "render_video", "draw_text", "hud_lines",
-    # output
-    "VideoWriter", "write_video", "read_video_info", "save_png", "load_png", "contact_sheet",
+    "EGL_PACKAGES",
+    "AttributeStack",
+    "Batch",
+    "Camera",
     # examples
-    "Car", "robot_arm_pose", "RobotArmScene", "SkeletonScene", "demo_walk",
+    "Car",
+    "ClipRenderer",
+    "ClipSpec",
+    "DirectionalLight",
+    "DrawList",
+    "Drawable",
+    "FrameStats",
+    "GLContextError",
+    "Ground",
+    "Group",
+    # cameras
+    "Intrinsics",
+    "JointTree",
+    "Light",
+    "LineSet",
+    "Lines",
+    "MarkerStyle",
+    "MarkerView",
+    "Material",
+    "MatrixStack",
+    # geometry, materials, drawing
+    "Mesh",
+    # scene graph and symbol table
+    "Node",
+    "Panel",
+    "PinholeCamera",
     # errors
-    "RenderError", "GLContextError", "VideoError", "EGL_PACKAGES",
+    "RenderError",
+    "Renderer",
+    "ResidualColors",
+    "RobotArmScene",
+    "SkeletonScene",
+    # mocap views and clips
+    "SkeletonStyle",
+    "SkeletonView",
+    "SymbolRow",
+    "SymbolTable",
+    "TrailView",
+    "Transform",
+    "VideoError",
+    # output
+    "VideoWriter",
+    "View",
+    "arrow",
+    "box",
+    "capsule",
+    "collect",
+    "contact_sheet",
+    "cylinder",
+    "demo_walk",
+    "draw_text",
+    "follow_poses",
+    "gl_context",
+    "grid_lines",
+    "hud_lines",
+    "load_png",
+    "local_from_world",
+    "marker_residuals",
+    "marker_rms",
+    "plane",
+    "projection_from_intrinsics",
+    "read_video_info",
+    "render_video",
+    "residual_colors",
+    "robot_arm_pose",
+    "save_png",
+    "smooth_path",
+    "sphere",
+    "table_drawlist",
+    "table_to_scene",
+    "world_from_local",
+    "write_video",
 ]

@@ -10,12 +10,19 @@ from typing import Any
 
 import numpy as np
 
+from mocap.kinematics import local_transforms
 from render.clip import Panel
 from render.joint_tree import JointTree
 from render.views import SkeletonStyle, SkeletonView
 
-__all__ = ["skeleton_view", "joint_tree", "panel_from_motion", "panel_from_trajectories", "resample_nearest",
-           "report_rms"]
+__all__ = [
+    "joint_tree",
+    "panel_from_motion",
+    "panel_from_trajectories",
+    "report_rms",
+    "resample_nearest",
+    "skeleton_view",
+]
 
 
 def skeleton_view(skeleton: Any, style: SkeletonStyle | None = None) -> SkeletonView:
@@ -26,8 +33,6 @@ def skeleton_view(skeleton: Any, style: SkeletonStyle | None = None) -> Skeleton
 
 def joint_tree(skeleton: Any, q: np.ndarray) -> JointTree:
     """The seed's tree of transform nodes for one pose ``q (D,)``: ``local_transforms`` as node locals."""
-    from mocap.kinematics import local_transforms
-
     return JointTree(np.asarray(skeleton.parents), local_transforms(skeleton, q),
                      names=list(skeleton.joint_names), name=getattr(skeleton, "name", "joints"))
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from mocap.arrays import frozen_array
 from render.transforms import (
     invert_rigid,
     look_at,
@@ -87,11 +88,7 @@ def projection_from_intrinsics(k: Intrinsics, near: float, far: float) -> np.nda
 
 
 def _frozen4(a: np.ndarray) -> np.ndarray:
-    a = np.array(a, dtype=float, copy=True)
-    if a.shape != (4, 4):
-        raise ValueError(f"world_T_camera must be (4, 4), got {a.shape}")
-    a.flags.writeable = False
-    return a
+    return frozen_array(a, shape=(4, 4), what="world_T_camera")
 
 
 @dataclass(frozen=True)

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mocap.arrays import frozen_array
 from render.camera import Intrinsics, PinholeCamera
 from render.colors import SKELETON_COLORS, marker_residuals, marker_rms
 from render.errors import RenderError
@@ -22,20 +23,15 @@ from render.gl import Renderer, View
 from render.hud import draw_text, hud_lines
 from render.light import DirectionalLight
 from render.scene import Group
+from render.video import VideoWriter
 from render.views import MarkerStyle, MarkerView, SkeletonStyle, SkeletonView, TrailView
 
-__all__ = ["Panel", "ClipSpec", "ClipRenderer", "render_video"]
+__all__ = ["ClipRenderer", "ClipSpec", "Panel", "render_video"]
 
 
 def _frozen(a: np.ndarray, shape_tail: tuple[int, ...], what: str) -> np.ndarray:
     """A read-only float copy of ``a``, checked to be ``(F, *shape_tail)`` (-1 = any length)."""
-    a = np.array(a, dtype=float, copy=True)
-    ok = a.ndim == 1 + len(shape_tail) and all(t in (-1, n) for t, n in zip(shape_tail, a.shape[1:], strict=True))
-    if not ok:
-        tail = ", ".join("N" if t == -1 else str(t) for t in shape_tail)
-        raise ValueError(f"Panel.{what}: expected shape (F{', ' if tail else ''}{tail}), got {a.shape}")
-    a.flags.writeable = False
-    return a
+    return frozen_array(a, shape=("F", *("N" if t == -1 else t for t in shape_tail)), what=f"Panel.{what}")
 
 
 @dataclass(frozen=True, eq=False)
@@ -265,8 +261,6 @@ def render_video(clip: ClipRenderer, path: str | Path, *, frames: Sequence[int] 
     Rendering, read-back and HUD go into the writer's own buffers (no copies) while the previous
     frame encodes in the writer's encoder process. ``progress(n)`` is called after each frame.
     """
-    from render.video import VideoWriter
-
     spec = clip.spec
     indices = range(clip.n_frames) if frames is None else frames
     with VideoWriter(path, spec.fps, (spec.width, spec.height)) as writer:

@@ -8,7 +8,7 @@ import numpy as np
 
 from render.material import Color, as_color
 
-__all__ = ["ResidualColors", "residual_colors", "marker_residuals", "marker_rms", "SKELETON_COLORS"]
+__all__ = ["SKELETON_COLORS", "ResidualColors", "marker_residuals", "marker_rms", "residual_colors"]
 
 #: Colours of successive panels' skeletons: blue (source), orange (retargeted), purple, teal.
 SKELETON_COLORS: tuple[Color, ...] = ((0.25, 0.45, 0.85), (0.95, 0.55, 0.15), (0.6, 0.35, 0.75), (0.2, 0.65, 0.6))

@@ -12,7 +12,7 @@ import numpy as np
 
 from render.errors import EGL_PACKAGES, GLContextError
 
-__all__ = ["gl_context", "shader_source", "mat4_bytes", "set_uniforms", "parking_framebuffer"]
+__all__ = ["gl_context", "mat4_bytes", "parking_framebuffer", "set_uniforms", "shader_source"]
 
 _context = None
 

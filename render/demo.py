@@ -18,7 +18,7 @@ from render.gl import Renderer
 from render.hud import draw_text
 from render.video import VideoWriter, save_png
 
-__all__ = ["write_examples", "main"]
+__all__ = ["main", "write_examples"]
 
 
 def _scene_video(path: Path, renderer: Renderer, frames: int, fps: float, pose, camera, caption: str) -> None:

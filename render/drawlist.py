@@ -15,7 +15,7 @@ from render.geometry import Mesh
 from render.light import DirectionalLight
 from render.material import Material
 
-__all__ = ["Batch", "LineSet", "DrawList", "BatchBuilder"]
+__all__ = ["Batch", "BatchBuilder", "DrawList", "LineSet"]
 
 
 @dataclass

@@ -39,7 +39,7 @@ def _main(argv: list[str]) -> int:
         for name in names:
             shm = shared_memory.SharedMemory(name=name)
             # the parent owns the segments and unlinks them: keep this process's tracker off them
-            resource_tracker.unregister(shm._name, "shared_memory")  # noqa: SLF001
+            resource_tracker.unregister(shm._name, "shared_memory")
             shms.append(shm)
         frames = [np.ndarray((h, w, 3), np.uint8, buffer=s.buf) for s in shms]
         writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
@@ -63,7 +63,7 @@ def _main(argv: list[str]) -> int:
         del frames
         say(f"closed {n}")
         return 0
-    except Exception as exc:  # reported to the renderer, which raises it as a VideoError
+    except Exception as exc:  # noqa: BLE001 - reported to the renderer, which raises it as a VideoError
         say(f"error {type(exc).__name__}: {exc}".replace("\n", " "))
         return 1
     finally:

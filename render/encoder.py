@@ -20,7 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ProcessEncoder", "INDEX"]
+__all__ = ["INDEX", "ProcessEncoder"]
 
 INDEX = struct.Struct("<i")  # parent -> child: a buffer index, or -1 to finish
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from mocap.errors import MocapError
 
-__all__ = ["RenderError", "GLContextError", "VideoError", "EGL_PACKAGES"]
+__all__ = ["EGL_PACKAGES", "GLContextError", "RenderError", "VideoError"]
 
 #: Debian/Ubuntu packages that provide headless OpenGL through EGL (Mesa's llvmpipe, no GPU needed).
 EGL_PACKAGES = ("libegl1", "libgl1-mesa-dri", "libegl-mesa0")

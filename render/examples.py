@@ -15,10 +15,15 @@ from render.geometry import box, cylinder
 from render.joint_tree import world_from_local
 from render.material import Material
 from render.scene import Camera, Drawable, Group, Light, Transform
-from render.transforms import look_at, matrix_from_axis_angle, matrix_from_scale, matrix_from_translation
+from render.transforms import (
+    look_at,
+    matrix_from_axis_angle,
+    matrix_from_scale,
+    matrix_from_translation,
+)
 from render.views import MarkerStyle, MarkerView, SkeletonStyle, SkeletonView
 
-__all__ = ["Car", "robot_arm_pose", "RobotArmScene", "SkeletonScene", "DemoWalk", "demo_walk", "camera_node"]
+__all__ = ["Car", "DemoWalk", "RobotArmScene", "SkeletonScene", "camera_node", "demo_walk", "robot_arm_pose"]
 
 _Y = np.array([0.0, 1.0, 0.0])
 

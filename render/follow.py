@@ -6,7 +6,7 @@ import numpy as np
 
 from render.transforms import look_at
 
-__all__ = ["fill_gaps", "smooth_path", "follow_poses", "framing_distance"]
+__all__ = ["fill_gaps", "follow_poses", "framing_distance", "smooth_path"]
 
 
 def fill_gaps(x: np.ndarray) -> np.ndarray:

@@ -14,25 +14,23 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocap.arrays import frozen_array
+
 __all__ = [
     "Mesh",
-    "sphere",
+    "arrow",
+    "box",
     "capsule",
     "cylinder",
-    "box",
-    "plane",
-    "arrow",
-    "merge",
     "grid_lines",
+    "merge",
+    "plane",
+    "sphere",
 ]
 
 
 def _readonly(a: np.ndarray, dtype: type, shape_tail: tuple[int, ...], name: str) -> np.ndarray:
-    a = np.array(a, dtype=dtype, copy=True)
-    if a.ndim != 1 + len(shape_tail) or a.shape[1:] != shape_tail:
-        raise ValueError(f"Mesh.{name}: expected shape (N, {', '.join(map(str, shape_tail))}), got {a.shape}")
-    a.flags.writeable = False
-    return a
+    return frozen_array(a, dtype, shape=("N", *shape_tail), what=f"Mesh.{name}")
 
 
 @dataclass(frozen=True, eq=False)

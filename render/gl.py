@@ -24,7 +24,13 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from render.camera import PinholeCamera
-from render.context import gl_context, mat4_bytes, parking_framebuffer, set_uniforms, shader_source
+from render.context import (
+    gl_context,
+    mat4_bytes,
+    parking_framebuffer,
+    set_uniforms,
+    shader_source,
+)
 from render.drawlist import Batch, DrawList
 from render.errors import RenderError
 from render.geometry import Mesh
@@ -35,7 +41,7 @@ from render.material import Color, as_color
 from render.scene import Node, collect
 from render.shadow import light_clip_T_world
 
-__all__ = ["gl_context", "Renderer", "View", "FrameStats", "BACKGROUND"]
+__all__ = ["BACKGROUND", "FrameStats", "Renderer", "View", "gl_context"]
 
 BACKGROUND: Color = (0.93, 0.94, 0.96)
 _INSTANCE_FLOATS = 20  # mat4 (16, column-major) + rgb (3) + extend (1)

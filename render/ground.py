@@ -12,7 +12,7 @@ from render.geometry import Mesh, arrow
 from render.material import Color, Material, as_color
 from render.transforms import matrix_from_axis_angle, matrix_from_scale
 
-__all__ = ["Ground", "DEFAULT_GROUND", "axis_triad", "ground_centre", "ground_quad", "ground_lines"]
+__all__ = ["DEFAULT_GROUND", "Ground", "axis_triad", "ground_centre", "ground_lines", "ground_quad"]
 
 AXIS_COLORS = np.array([[0.85, 0.2, 0.2], [0.2, 0.7, 0.25], [0.2, 0.35, 0.9]])  # X, Y, Z (up)
 

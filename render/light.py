@@ -8,7 +8,7 @@ import numpy as np
 
 from render.material import Color, as_color
 
-__all__ = ["DirectionalLight", "DEFAULT_LIGHT"]
+__all__ = ["DEFAULT_LIGHT", "DirectionalLight"]
 
 
 @dataclass(frozen=True)

@@ -6,7 +6,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-__all__ = ["Material", "DEFAULT_MATERIAL", "UNLIT", "DEFAULT_COLOR", "as_color", "Color"]
+__all__ = ["DEFAULT_COLOR", "DEFAULT_MATERIAL", "UNLIT", "Color", "Material", "as_color"]
 
 #: An RGB colour, components in [0, 1] (sRGB-ish display values, no gamma applied).
 Color = tuple[float, float, float]

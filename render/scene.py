@@ -21,6 +21,7 @@ from collections.abc import Iterator
 
 import numpy as np
 
+from mocap.arrays import frozen_array
 from render.camera import Intrinsics, PinholeCamera
 from render.drawlist import BatchBuilder, DrawList, LineSet
 from render.geometry import Mesh
@@ -28,8 +29,16 @@ from render.light import DirectionalLight
 from render.material import DEFAULT_COLOR, DEFAULT_MATERIAL, Color, Material, as_color
 
 __all__ = [
-    "Node", "Group", "Transform", "Drawable", "Lines", "Camera", "Light",
-    "MatrixStack", "AttributeStack", "collect",
+    "AttributeStack",
+    "Camera",
+    "Drawable",
+    "Group",
+    "Light",
+    "Lines",
+    "MatrixStack",
+    "Node",
+    "Transform",
+    "collect",
 ]
 
 _EYE = np.eye(4)
@@ -39,11 +48,7 @@ _EYE.flags.writeable = False
 def _as_matrix(m: np.ndarray | None, what: str) -> np.ndarray:
     if m is None:
         return _EYE
-    a = np.array(m, dtype=float, copy=True)
-    if a.shape != (4, 4):
-        raise ValueError(f"{what}: expected a (4, 4) transform, got shape {a.shape}")
-    a.flags.writeable = False
-    return a
+    return frozen_array(m, shape=(4, 4), what=f"{what} (a transform)")
 
 
 class MatrixStack:

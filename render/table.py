@@ -17,7 +17,11 @@ from render.drawlist import BatchBuilder, DrawList
 from render.geometry import Mesh
 from render.material import DEFAULT_MATERIAL, Color, Material, as_color
 from render.scene import Drawable, Group, Transform
-from render.transforms import matrix_from_euler_xyz, matrix_from_scale, matrix_from_translation
+from render.transforms import (
+    matrix_from_euler_xyz,
+    matrix_from_scale,
+    matrix_from_translation,
+)
 
 __all__ = ["SymbolRow", "SymbolTable", "table_drawlist", "table_to_scene"]
 

@@ -12,16 +12,16 @@ from mocap.rotations import matrix_from_axis_angle as matrix_from_axis_angle_3
 from mocap.rotations import matrix_from_euler
 
 __all__ = [
-    "matrix_from_translation",
-    "matrix_from_scale",
-    "matrix_from_axis_angle",
-    "matrix_from_rotation_vector",
-    "rotation_vector_from_matrix",
-    "matrix_from_euler_xyz",
-    "matrix_from_rotation",
-    "rotations_aligning_z",
     "invert_rigid",
     "look_at",
+    "matrix_from_axis_angle",
+    "matrix_from_euler_xyz",
+    "matrix_from_rotation",
+    "matrix_from_rotation_vector",
+    "matrix_from_scale",
+    "matrix_from_translation",
+    "rotation_vector_from_matrix",
+    "rotations_aligning_z",
 ]
 
 

@@ -23,9 +23,18 @@ import numpy as np
 from mocap.atomic import atomic_path
 from render.encoder import ProcessEncoder
 from render.errors import VideoError
+from render.hud import draw_text
 
-__all__ = ["VideoWriter", "write_video", "VideoInfo", "read_video_info", "read_video_frames",
-           "save_png", "load_png", "contact_sheet"]
+__all__ = [
+    "VideoInfo",
+    "VideoWriter",
+    "contact_sheet",
+    "load_png",
+    "read_video_frames",
+    "read_video_info",
+    "save_png",
+    "write_video",
+]
 
 
 class VideoInfo(NamedTuple):
@@ -120,7 +129,7 @@ class VideoWriter:
                 if self._error is None:
                     cv2.cvtColor(frame, cv2.COLOR_RGB2BGR, dst=bgr)
                     self._writer.write(bgr)
-            except BaseException as exc:  # reported on the next write or on close
+            except BaseException as exc:  # noqa: BLE001 - the writer thread reports it on the next write or close
                 self._error = exc
             finally:
                 self._free.put(frame)
@@ -267,8 +276,6 @@ def contact_sheet(images: Sequence[np.ndarray], *, cols: int | None = None, labe
                   pad: int = 4, background: tuple[int, int, int] = (255, 255, 255)) -> np.ndarray:
     """A grid of equally sized RGB images ``(H, W, 3)``, ``cols`` per row (default ~square), padded
     by ``pad`` pixels, each labelled in its top-right corner if ``labels`` are given."""
-    from render.hud import draw_text
-
     if not len(images):
         raise VideoError("contact_sheet: no images")
     h, w = images[0].shape[:2]

@@ -20,9 +20,17 @@ from render.scene import Drawable, Group, Lines
 from render.transforms import rotations_aligning_z
 
 __all__ = [
-    "SkeletonStyle", "SkeletonView", "MarkerStyle", "MarkerView", "TrailView",
-    "joint_instances", "bone_instances", "point_instances", "trail_segments",
-    "unit_sphere", "unit_capsule",
+    "MarkerStyle",
+    "MarkerView",
+    "SkeletonStyle",
+    "SkeletonView",
+    "TrailView",
+    "bone_instances",
+    "joint_instances",
+    "point_instances",
+    "trail_segments",
+    "unit_capsule",
+    "unit_sphere",
 ]
 
 

@@ -18,43 +18,42 @@ _EXPORTS = {
     "MarkerMatch": "retarget.ik",
     "FrameSolution": "retarget.ik",
     "match_marker_names": "retarget.ik",
-    # starting poses
-    "rigid_fit": "retarget.ik_init",
-    "root_dofs_from_transform": "retarget.ik_init",
-    # the textbook solver (retarget.dls)
-    "DLSResult": "retarget.dls",
-    "solve_points": "retarget.dls",
-    "drag_point": "retarget.dls",
-    # CasADi model (retarget.symbolic)
-    "forward_kinematics_sx": "retarget.symbolic",
-    "marker_positions_sx": "retarget.symbolic",
-    "marker_positions_function": "retarget.symbolic",
-    "marker_jacobian_function": "retarget.symbolic",
-    "ik_cost_function": "retarget.symbolic",
-    "ik_step_function": "retarget.symbolic",
+    "rigid_fit": "retarget.ik",
+    "root_dofs_from_transform": "retarget.ik",
+    # the textbook solver (retarget.ik.dls)
+    "DLSResult": "retarget.ik",
+    "solve_points": "retarget.ik",
+    "drag_point": "retarget.ik",
+    # CasADi model (retarget.ik.symbolic)
+    "forward_kinematics_sx": "retarget.ik",
+    "marker_positions_sx": "retarget.ik",
+    "marker_positions_function": "retarget.ik",
+    "marker_jacobian_function": "retarget.ik",
+    "ik_cost_function": "retarget.ik",
+    "ik_step_function": "retarget.ik",
     # reports and metrics
-    "build_report": "retarget.ik_report",
-    "write_report": "retarget.ik_report",
-    "plot_report": "retarget.ik_report",
-    "load_marker_set": "retarget.markerset_file",
+    "build_report": "retarget.ik",
+    "write_report": "retarget.ik",
+    "plot_report": "retarget.ik",
+    "load_marker_set": "mocap.markersets",
     "metrics": "retarget.metrics",
     # skeleton calibration
-    "calibrate": "retarget.calibrate",
-    "CalibrationOptions": "retarget.calibrate",
-    "CalibrationResult": "retarget.calibrate",
-    "save_subject": "retarget.calibrate",
+    "calibrate": "retarget.calibration",
+    "CalibrationOptions": "retarget.calibration",
+    "CalibrationResult": "retarget.calibration",
+    "save_subject": "retarget.calibration",
     # retargeting
-    "transfer": "retarget.transfer",
-    "TransferOptions": "retarget.transfer",
-    "TransferResult": "retarget.transfer",
+    "transfer": "retarget.motion_transfer",
+    "TransferOptions": "retarget.motion_transfer",
+    "TransferResult": "retarget.motion_transfer",
     # keyframes
     "extract_keyframes": "retarget.keyframes",
     "KeyframeResult": "retarget.keyframes",
     # smoothing, batch, demo
-    "lowpass_motion": "retarget.smoothing",
-    "run_batch": "retarget.batch",
-    "discover_clips": "retarget.batch",
-    "run_demo": "retarget.demo",
+    "lowpass_motion": "mocap.filtering",
+    "run_batch": "retarget.pipeline",
+    "discover_clips": "retarget.pipeline",
+    "run_demo": "retarget.pipeline",
 }
 
 __all__ = [
@@ -101,8 +100,9 @@ def __getattr__(name: str) -> Any:
     if module is None:
         raise AttributeError(f"module 'retarget' has no attribute {name!r}")
     mod = importlib.import_module(module)
-    # a module exported under its own name (``metrics``) is the module; ``transfer`` is the function
-    value = getattr(mod, name, mod)
+    # a module exported under its own name (``metrics``) is the module; every other name is looked up in
+    # it (``transfer`` is the function: no module of that name exists to shadow it)
+    value = mod if module == f"retarget.{name}" else getattr(mod, name)
     globals()[name] = value
     return value
 

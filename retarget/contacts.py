@@ -9,7 +9,7 @@ plane is the floor (z = 0) when the rest pose stands on it — its lowest foot j
 z = 0, as in the built-in rigs — and otherwise the height of the lowest foot joint (a BVH skeleton
 drawn around its root). Without a standing pose to find the soles in (``drop=False``) the joint
 centres are used as they are (``on_sole=False``) and their contact heights come from the data
-(:mod:`retarget.contact_transfer`).
+(:mod:`retarget.motion_transfer.contact_plan`).
 
 **Detection** (:func:`detect_contacts`) uses height above the floor and speed, with hysteresis: a point
 *enters* contact when it is lower than ``height`` and slower than ``speed`` (the slower of its
@@ -33,21 +33,27 @@ starts to leave, as far as the data can tell.
 from __future__ import annotations
 
 import itertools
+import re
 from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.kinematics import rest_pose
+from mocap.motion import Motion
 from mocap.skeleton import Skeleton
-from retarget.rest_alignment import rest_pose
 
 __all__ = [
     "REFERENCE_LEG_LENGTH",
     "ContactOptions",
     "ContactPoint",
+    "contact_key_frames",
     "contact_phases",
+    "contacts_per_foot",
     "detect_contacts",
+    "detect_foot_contacts",
+    "foot_joints",
     "foot_points",
     "is_standing",
     "leg_length",
@@ -316,3 +322,80 @@ def _settle(contacts: np.ndarray, v: np.ndarray, factor: float, size: float, min
             if rest.size and rest[-1] + 1 - rest[0] >= min_frames:
                 out[a + rest[0]:a + rest[-1] + 1, p] = True
     return out
+
+
+# --- feet of any skeleton, and contacts per foot ---------------------------------------------------
+_FOOT_PARTS = {"foot", "ankle", "toe", "toes", "toebase", "heel", "ball"}
+
+
+def _name_tokens(name: str) -> list[str]:
+    name = re.sub(r"([a-z0-9])([A-Z])", r"\1 \2", name)
+    name = re.sub(r"([A-Z])([A-Z][a-z])", r"\1 \2", name)
+    return [t for t in re.split(r"[^a-z0-9]+", name.lower()) if t]
+
+
+def foot_joints(skeleton: Skeleton) -> tuple[tuple[int, ...], tuple[int, ...]]:
+    """Joints of the left and right foot, found by name (``ankle_l``, ``LeftFoot``, ``RightToeBase``…)."""
+    left: list[int] = []
+    right: list[int] = []
+    for j, name in enumerate(skeleton.joint_names):
+        tok = _name_tokens(name)
+        if not _FOOT_PARTS.intersection(tok):
+            continue
+        if "left" in tok or "l" in tok:
+            left.append(j)
+        elif "right" in tok or "r" in tok:
+            right.append(j)
+    return tuple(left), tuple(right)
+
+
+def contacts_per_foot(contacts: np.ndarray, points: Sequence[ContactPoint]) -> np.ndarray:
+    """``(F, 2)`` bool (left, right): a foot is in contact where any of its points is.
+
+    ``contacts (F, P)`` bool on ``points`` (P contact points with a ``side`` of ``l`` or ``r``); points of
+    other sides (hands) are ignored.
+    """
+    c = np.asarray(contacts, dtype=bool)
+    out = np.zeros((c.shape[0], 2), dtype=bool)
+    for p, point in enumerate(points):
+        if point.side in ("l", "r") and point.role in ROLES:
+            out[:, 0 if point.side == "l" else 1] |= c[:, p]
+    return out
+
+
+def detect_foot_contacts(motion: Motion, *, options: ContactOptions = ContactOptions()) -> np.ndarray:
+    """Foot contacts ``(F, 2)`` bool (left, right) of a motion on any skeleton, by :func:`detect_contacts`.
+
+    For skeletons without sole points (a BVH file, a retargeted character): the foot joints found by
+    name (:func:`foot_joints`) are the points, their own lowest level in the clip the floor, and the
+    thresholds scale with the rest-pose height of the root above the feet (a leg length). A foot is in
+    contact where any of its joints is; a side without foot joints never is. The transfer knows the
+    contacts it planted: pass those on (:func:`contacts_per_foot`) rather than detecting them again.
+    """
+    sk = motion.skeleton
+    left, right = foot_joints(sk)
+    out = np.zeros((motion.n_frames, 2), dtype=bool)
+    joints = list(left) + list(right)
+    if motion.n_frames < 2 or not joints:
+        return out
+    rest = rest_pose(sk)[0]
+    leg = float(rest[sk.roots[0], 2] - rest[joints, 2].min())
+    size = leg / REFERENCE_LEG_LENGTH if leg > 0 else 1.0
+    pos = motion.joint_positions()[:, joints]
+    found = detect_contacts(pos, motion.rate, options=options, size=size)
+    out[:, 0] = found[:, :len(left)].any(axis=1)
+    out[:, 1] = found[:, len(left):].any(axis=1)
+    return out
+
+
+def contact_key_frames(contacts: np.ndarray) -> np.ndarray:
+    """Frames where a contact run begins or ends: ``(n,)`` int, sorted, from ``contacts (F, C)`` bool."""
+    c = np.asarray(contacts, dtype=bool)
+    if c.ndim == 1:
+        c = c[:, None]
+    pad = np.zeros((1, c.shape[1]), dtype=bool)
+    before = np.vstack([pad, c[:-1]])
+    after = np.vstack([c[1:], pad])
+    starts = c & ~before
+    ends = c & ~after
+    return np.unique(np.flatnonzero((starts | ends).any(axis=1)))

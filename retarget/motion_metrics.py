@@ -1,6 +1,6 @@
 """Quality measures of a motion on its own skeleton or against its source: feet, limits, smoothness.
 
-Pure functions over arrays (metres, radians, frames per second). :mod:`retarget.transfer` puts them in
+Pure functions over arrays (metres, radians, frames per second). :mod:`retarget.motion_transfer` puts them in
 its report; ``retarget.metrics`` holds the marker-fit measures.
 """
 

@@ -14,8 +14,8 @@ import pytest
 
 from mocap.io import load, save
 from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
-from retarget.batch import clip_hash, discover_clips, is_complete, run_batch
 from retarget.cli import main
+from retarget.pipeline.batch import clip_hash, discover_clips, is_complete, run_batch
 
 pytestmark = pytest.mark.slow
 

@@ -20,17 +20,9 @@ from mocap.kinematics import (
 )
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.rigs import rig_from_file
-from retarget.calibrate import (
-    CalibrationOptions,
-    calibrate,
-    estimate_uniform_scale,
-    fit_poses,
-    is_static,
-    save_subject,
-    select_frames,
-    subject_rig_dict,
-)
-from retarget.calibrate_model import (
+from retarget.calibration import CalibrationOptions, calibrate, save_subject, subject_rig_dict
+from retarget.calibration.frames import estimate_uniform_scale, is_static, select_frames
+from retarget.calibration.model import (
     CalibrationModel,
     JointProblem,
     mirror_joint_name,
@@ -38,6 +30,7 @@ from retarget.calibrate_model import (
     solve_joint,
     solve_joint_ipopt,
 )
+from retarget.calibration.poses import fit_poses
 
 RIG = load_rig("human")
 

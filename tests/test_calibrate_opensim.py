@@ -15,13 +15,13 @@ import pytest
 
 from mocap import SpecificationError, load_rig
 from mocap.io import load
-from retarget.markersets import (
+from mocap.markersets import (
     BUILTIN_MARKER_SETS,
     builtin_path,
     load_marker_set,
     placement_sigma,
 )
-from retarget.opensim_markerset import (
+from mocap.markersets.opensim_xml import (
     GAIT2354_BODY_MAP,
     GAIT2354_DEFAULT_POSE,
     GAIT2354_JOINT_OVERRIDES,
@@ -65,7 +65,7 @@ def test_the_default_pose_table_matches_the_generic_model():
 
 def test_conversion_puts_markers_where_the_opensim_model_has_them():
     """A marker at a body origin lands on the joint it is anchored to; directions become Z up."""
-    from retarget.opensim_markerset import OpenSimMarker
+    from mocap.markersets.opensim_xml import OpenSimMarker
 
     specs = to_marker_specs([OpenSimMarker("hip", "femur_r", np.zeros(3), False),
                              OpenSimMarker("up", "tibia_l", np.array([0.0, 0.1, 0.0]), False),
@@ -99,7 +99,7 @@ def test_builtin_gait2354_agrees_with_the_xml_and_covers_the_trials():
     for name, w in ik_marker_weights().items():
         assert weights[name] == w, name
     # the plain marker-set loader reads the built-in file as it is
-    from retarget.markerset_file import load_marker_set as load_file
+    from mocap.markersets.toml_file import read_marker_set_file as load_file
 
     assert load_file(builtin_path("gait2354"), RIG.skeleton).names == ms.names
 

@@ -18,8 +18,8 @@ from mocap.errors import FormatError
 from mocap.kinematics import forward_kinematics
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.rigs import rig_from_dict
-from retarget.calibrate import CalibrationOptions, calibrate
-from retarget.calibration_posture import (
+from retarget.calibration import CalibrationOptions, calibrate
+from retarget.calibration.posture import (
     ReferencePosture,
     choose_reference_frames,
     level_residuals,
@@ -157,9 +157,10 @@ def test_the_posture_fixes_a_hand_whose_markers_are_all_misplaced():
     """The left hand's markers all turned 14° about the wrist's flexion axis: no trial can tell that from
     a wrist flexed 14° less. Without the posture the wrist's zero moves with the markers; with it (the
     subject holds the stated wrist flexion at the start) the wrist angle comes out right."""
+    from test_calibrate import random_poses
+
     from mocap.rotations import matrix_from_axis_angle
     from retarget.ik import MarkerIK
-    from test_calibrate import random_poses
 
     rng = np.random.default_rng(5)
     q = random_poses(SK, rng, 400)
@@ -230,8 +231,8 @@ def test_a_high_rate_trial_that_starts_still_gets_the_posture():
 # --- the command line -----------------------------------------------------------------------------------
 def test_cli_posture_options(tmp_path, capsys):
     from mocap.io import save
-    from retarget.cli import main
     from mocap.synth import CaptureSpec, MotionSpec, synthesize
+    from retarget.cli import main
 
     tr, _ = synthesize(CaptureSpec(motion=MotionSpec("tpose", seconds=1.0, rate=30.0)), rng=7)
     trial = tmp_path / "static.trc"

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from mocap.io import load
-from retarget.cli import main
-from retarget.commands import convert, info
+from retarget.cli import convert, info, main
 
 DATA = Path(__file__).parent / "data"
 REAL = DATA / "real"

@@ -5,7 +5,7 @@ import pytest
 
 from mocap import Dof, Skeleton, load_rig
 from mocap.kinematics import attached_point_positions, forward_kinematics
-from retarget.dls import dls_step, drag_point, solve_points
+from retarget.ik.dls import dls_step, drag_point, solve_points
 
 
 def two_link(l1=0.7, l2=0.45, limits=None):

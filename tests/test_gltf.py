@@ -21,8 +21,8 @@ from test_keyframes_motions import bvh_files, load_bvh, make_motion
 
 from mocap import SpecificationError
 from mocap.errors import FormatError
-from mocap.interpolation import Keyframes
 from mocap.io.gltf import ROOT_NODE_NAME, node_layout, save_gltf, write
+from mocap.keyframes import Keyframes
 from mocap.kinematics import forward_kinematics
 from mocap.units import ZUP_FROM_YUP
 from retarget.keyframes import extract_keyframes

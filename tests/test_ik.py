@@ -128,7 +128,7 @@ def test_robust_loss_shrugs_off_spikes(rig):
 def test_casadi_and_dls_reference_agree(rig):
     """Noise-free: the compiled LM and the textbook DLS (both without temporal damping, the same
     per-frame least-squares problem) agree to < 0.1° on every DOF of every frame."""
-    from retarget.dls import solve_points
+    from retarget.ik.dls import solve_points
 
     sk, ms = rig
     rng = np.random.default_rng(40)

@@ -10,9 +10,9 @@ from test_ik_synthetic import capture, gait_q, human
 
 from mocap.errors import FormatError
 from mocap.markers import Trajectories
+from mocap.markersets.toml_file import read_marker_set_file
 from retarget import metrics
 from retarget.cli import main
-from retarget.markerset_file import load_marker_set
 
 RATE = 120.0
 
@@ -151,8 +151,8 @@ def test_markerset_toml_and_json_load_the_same(tmp_path):
     js.write_text(json.dumps({"units": "mm", "markers": {
         "LASI": {"segment": "pelvis", "offset": [70, 120, 80], "weight": 2},
         "LHJC": {"joint": "hip_l"}, "RASI": {"weight": 0.5}}}))
-    a = load_marker_set(toml, sk, base=ms)
-    b = load_marker_set(js, sk, base=ms)
+    a = read_marker_set_file(toml, sk, base=ms)
+    b = read_marker_set_file(js, sk, base=ms)
     for m in (a, b):
         assert m.names == ("LASI", "LHJC", "RASI")
         np.testing.assert_allclose(m.offsets[0], [0.07, 0.12, 0.08])
@@ -165,7 +165,7 @@ def test_markerset_top_level_tables_without_a_markers_key(tmp_path):
     sk, _ = human()
     p = tmp_path / "m.toml"
     p.write_text('[C7]\nsegment = "spine_upper"\noffset = [-0.08, 0, 0.16]\n')
-    m = load_marker_set(p, sk)
+    m = read_marker_set_file(p, sk)
     assert m.names == ("C7",) and m.joints[0] == sk.joint_index("spine_upper")
 
 
@@ -183,7 +183,7 @@ def test_markerset_errors_name_the_file_and_the_marker(tmp_path, text, match):
     p = tmp_path / "bad.toml"
     p.write_text(text)
     with pytest.raises(FormatError, match=match) as err:
-        load_marker_set(p, sk)
+        read_marker_set_file(p, sk)
     assert "bad.toml" in str(err.value)
 
 
@@ -191,4 +191,4 @@ def test_markerset_unknown_extension(tmp_path):
     sk, _ = human()
     (tmp_path / "m.yaml").write_text("x: 1\n")
     with pytest.raises(FormatError, match="use .toml or .json"):
-        load_marker_set(tmp_path / "m.yaml", sk)
+        read_marker_set_file(tmp_path / "m.yaml", sk)

@@ -43,14 +43,14 @@ def test_joint_position_error_and_limit_violations():
     np.testing.assert_array_equal(metrics.limit_violation_mask(q, lo, hi), [[False, True], [False, False]])
 
 
-def test_jitter_is_the_rms_jerk():
+def test_rms_jerk_of_a_cubic():
     rate = 100.0
     t = np.arange(50) / rate
     cubic = np.stack([t**3, 2 * t], axis=1)  # jerk 6 and 0
-    np.testing.assert_allclose(metrics.jitter(cubic, rate), [6.0, 0.0], atol=1e-6)
-    assert np.isnan(metrics.jitter(cubic[:3], rate)).all()
+    np.testing.assert_allclose(metrics.rms_jerk(cubic, rate), [6.0, 0.0], atol=1e-6)
+    assert np.isnan(metrics.rms_jerk(cubic[:3], rate)).all()
     with pytest.raises(ValueError):
-        metrics.jitter(cubic, 0.0)
+        metrics.rms_jerk(cubic, 0.0)
 
 
 def test_frames_over_ignores_nan():
@@ -70,7 +70,7 @@ def test_report_plots_are_written(tmp_path):
     from test_ik_synthetic import capture, gait_q, human
 
     from retarget.ik import MarkerIK
-    from retarget.ik_report import PLOT_NAMES, plot_report, write_report
+    from retarget.ik.report import PLOT_NAMES, plot_report, write_report
 
     sk, ms = human()
     rng = np.random.default_rng(0)

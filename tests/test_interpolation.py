@@ -1,4 +1,4 @@
-"""mocap.interpolation: channels, slerp/cubic between keys, resample_q, Keyframes."""
+"""mocap.channels, mocap.interpolation, mocap.keyframes: channels, slerp/cubic between keys, resample_q, Keyframes."""
 
 import numpy as np
 import pytest
@@ -6,19 +6,12 @@ from scipy.spatial.transform import Rotation, Slerp
 
 import mocap.interpolation as mi
 from mocap import Dof, Motion, Skeleton, SpecificationError, load_rig
+from mocap.channels import channel_layout, channel_rates, channels_from_q, dof_rates, q_from_channels
 from mocap.errors import FormatError
-from mocap.interpolation import (
-    Keyframes,
-    channel_layout,
-    channel_rates,
-    channels_from_q,
-    dof_rates,
-    fit_span_tangents,
-    interpolate_q,
-    q_from_channels,
-    resample_q,
-)
+from mocap.interpolation import fit_span_tangents, interpolate_q, resample_q
+from mocap.keyframes import Keyframes
 from mocap.kinematics import forward_kinematics, local_transforms
+from mocap.quaternions import slerp
 
 RIGS = ["human", "game", "humanoid_robot", "robot_arm", "car"]
 
@@ -86,7 +79,7 @@ def test_slerp_matches_scipy_and_takes_the_short_arc():
     R = Rotation.random(2, random_state=3)
     q0, q1 = R.as_quat()
     u = np.linspace(0, 1, 11)
-    ours = mi.slerp(np.broadcast_to(q0, (11, 4)), np.broadcast_to(-q1, (11, 4)), u)  # -q1: same rotation
+    ours = slerp(np.broadcast_to(q0, (11, 4)), np.broadcast_to(-q1, (11, 4)), u)  # -q1: same rotation
     ref = Slerp([0, 1], R)(u).as_quat()
     np.testing.assert_allclose(np.abs(np.sum(ours * ref, axis=1)), 1.0, atol=1e-12)
     assert rng is not None

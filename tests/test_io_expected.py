@@ -205,7 +205,7 @@ def test_bvh_structure(key, bvh_files):
     assert sk.joint_names[0] == e["root"]
     assert [d.name.removeprefix(e["root"] + "_") for d in sk.joint_dofs[0]] == e["root_channels"]
     orders: dict[str, int] = {}
-    for j, dofs in enumerate(sk.joint_dofs):
+    for _j, dofs in enumerate(sk.joint_dofs):
         letters = "".join(d.name[-9] for d in dofs if d.kind == "rotation")
         if letters:
             orders[letters] = orders.get(letters, 0) + 1

@@ -135,7 +135,7 @@ def test_mutations_raise_only_format_error(rel):
             assert exc.place, (k, kind, str(exc))
             assert str(exc).startswith(f"{path.name}, "), str(exc)
             outcome[f"{kind}:error"] += 1
-        except Exception as exc:  # pragma: no cover - the failure message is the point
+        except Exception as exc:  # noqa: BLE001 - any other exception is the failure this test looks for
             pytest.fail(f"{rel}: mutation {k} ({kind}) raised {type(exc).__name__}: {exc}")
         else:
             assert isinstance(obj, KINDS[ext])

@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocap.io import bvh, c3d, load, mot, save, trc, trajectories_from_motion
+from mocap.io import bvh, c3d, load, mot, save, trajectories_from_motion, trc
 from mocap.markers import Trajectories
 from mocap.motion import Motion
 from mocap.rigs import RIG_NAMES, load_rig
@@ -124,7 +124,7 @@ def test_bvh_native_channels_for_a_bvh_like_rig():
     back = bvh.parse(bvh.to_text(m).encode(), units="cm")
     assert back.skeleton.n_dofs == sk.n_dofs
     # every rotation value comes back as ± the original angle
-    for j, dofs in enumerate(sk.joint_dofs):
+    for j, _dofs in enumerate(sk.joint_dofs):
         sl_a, sl_b = sk.dof_slice(j), back.skeleton.dof_slice(sk.joint_names[j])
         rot_a = [i for i in range(sl_a.start, sl_a.stop) if sk.dof_is_rotation[i]]
         rot_b = [i for i in range(sl_b.start, sl_b.stop) if back.skeleton.dof_is_rotation[i]]

@@ -12,13 +12,14 @@ from test_keyframes_motions import MOTION_NAMES, make_motion, synth_motions
 
 import retarget.keyframes as kf
 from mocap import Dof, Motion, Skeleton, SpecificationError
-from mocap.interpolation import Keyframes
+from mocap.keyframes import Keyframes
 from mocap.kinematics import attached_point_positions, forward_kinematics
+from retarget.contacts import contact_key_frames, detect_foot_contacts, foot_joints
 from retarget.keyframes import (
-    contact_key_frames,
-    detect_foot_contacts,
     extract_keyframes,
     measurement_points,
+    search,
+    span_errors,
     uniform_baseline,
     uniform_keyframes,
 )
@@ -185,11 +186,11 @@ def test_root_cut_offs_never_drop_a_feasible_span(interp):
     m, _ = make_motion("run", rate=60.0, duration=1.2)
     tol = 0.01
     points = measurement_points(m.skeleton)
-    ev = kf._PoseSpanErrors(m, interp, tol, points)
+    ev = span_errors.PoseSpanErrors(m, interp, tol, points)
     F = m.n_frames
     root = ev.ref[:, [0]]
-    cut = (kf._root_cone_limits(root, 0, F - 1, tol, F) if interp == "slerp"
-           else kf._root_cubic_limits(root, m.rate, 0, F - 1, tol, F))
+    cut = (search._root_cone_limits(root, 0, F - 1, tol, F) if interp == "slerp"
+           else search._root_cubic_limits(root, m.rate, 0, F - 1, tol, F))
     assert np.any(cut < F - 1)  # it does prune
     for i in range(0, F - 2, 3):
         beyond = np.arange(cut[i] + 1, F)
@@ -231,11 +232,11 @@ def test_detector_finds_the_walks_contacts():
 def test_foot_joints_by_name():
     from mocap import load_rig
 
-    left, right = kf.foot_joints(load_rig("human").skeleton)
+    left, right = foot_joints(load_rig("human").skeleton)
     sk = load_rig("human").skeleton
     assert {sk.joint_names[j] for j in left} == {"ankle_l", "toe_l"}
     assert {sk.joint_names[j] for j in right} == {"ankle_r", "toe_r"}
-    left, right = kf.foot_joints(load_rig("game").skeleton)
+    left, right = foot_joints(load_rig("game").skeleton)
     assert "LeftFoot" in [load_rig("game").skeleton.joint_names[j] for j in left]
 
 
@@ -317,7 +318,7 @@ def test_keyframe_json_round_trip(tmp_path):
 @pytest.mark.parametrize("rig", ["human", "game", "humanoid_robot", "robot_arm", "car"])
 def test_search_kinematics_equal_the_reference_fk(rig):
     from mocap import load_rig
-    from mocap.interpolation import channel_layout, channels_from_q
+    from mocap.channels import channel_layout, channels_from_q
 
     sk = load_rig(rig).skeleton
     rng = np.random.default_rng(3)
@@ -325,6 +326,6 @@ def test_search_kinematics_equal_the_reference_fk(rig):
     hi = np.where(np.isfinite(sk.upper), sk.upper, 1.0)
     q = rng.uniform(lo, hi, (7, sk.n_dofs))
     pts = measurement_points(sk)
-    fast = kf._ChannelKinematics(sk, pts).positions(channels_from_q(channel_layout(sk), q))
+    fast = span_errors._ChannelKinematics(sk, pts).positions(channels_from_q(channel_layout(sk), q))
     ref = attached_point_positions(forward_kinematics(sk, q), *pts)
     np.testing.assert_allclose(fast, ref, atol=1e-12)

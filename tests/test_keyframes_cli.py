@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from test_keyframes_motions import bvh_files, io_available, load_bvh
 
+from retarget.cli import keys as keys_cmd
 from retarget.cli import main
-from retarget.commands import keys as keys_cmd
 
 BVH = next((p for p in bvh_files() if "mocapbank" in p.name), None)
 needs_io = pytest.mark.skipif(not io_available() or BVH is None,

@@ -88,9 +88,9 @@ def test_fk_of_zero_pose_is_the_rest_pose_and_rotations_are_orthonormal():
 @pytest.mark.parametrize(
     "kwargs, message",
     [
-        (dict(joint_names=("a", "a"), parents=[-1, 0]), "duplicate joint name"),
-        (dict(joint_names=("a", "b"), parents=[-1, 5]), "unknown parent"),
-        (dict(joint_names=("a", "b"), parents=[1, -1]), "topological order"),
+        ({"joint_names": ("a", "a"), "parents": [-1, 0]}, "duplicate joint name"),
+        ({"joint_names": ("a", "b"), "parents": [-1, 5]}, "unknown parent"),
+        ({"joint_names": ("a", "b"), "parents": [1, -1]}, "topological order"),
     ],
 )
 def test_invalid_skeletons_are_refused(kwargs, message):

@@ -9,7 +9,7 @@ from test_transfer_support import REAL_BVH, real_bvh
 from mocap.errors import FormatError, SpecificationError
 from mocap.rigs import load_rig
 from mocap.skeleton import Dof, Skeleton
-from retarget.mapping import (
+from retarget.motion_transfer.mapping import (
     LABELS,
     auto_mapping,
     label_joints,
@@ -18,7 +18,7 @@ from retarget.mapping import (
     resolve_mapping,
     split_side,
 )
-from retarget.rest_alignment import (
+from retarget.motion_transfer.rest_alignment import (
     align_rest_poses,
     chain_joints,
     interpolate_chain_rotations,
@@ -113,7 +113,7 @@ def test_mapping_file_labels_teach_the_matcher():
 def test_shipped_example_map_parses():
     from importlib import resources
 
-    with resources.as_file(resources.files("retarget.maps").joinpath("example.toml")) as p:
+    with resources.as_file(resources.files("retarget.motion_transfer.maps").joinpath("example.toml")) as p:
         spec = load_mapping_file(p)
     assert spec.auto and spec.joints["Neck1"] == "" and "LHipJoint" in spec.exclude
 
@@ -167,7 +167,7 @@ def test_spine_chains_of_different_lengths_share_the_rotation(n_target):
     """3 source spine joints bent 10° each about Y: the target's chest turns 30°, its interior joints
     in between (monotonic), whatever its number of spine joints."""
     from mocap.kinematics import forward_kinematics
-    from retarget.transfer import (
+    from retarget.motion_transfer.humanoid import (
         project_pose,
         source_rotations_from_rest,
         transfer_rotations,
@@ -196,7 +196,7 @@ def test_chain_interpolation_is_constant_beyond_the_source_chain():
     """LHipJoint-like: a target joint between pelvis and hip keeps the pelvis rotation."""
     from scipy.spatial.transform import Rotation
 
-    from retarget.rest_alignment import ChainJoint
+    from retarget.motion_transfer.rest_alignment import ChainJoint
 
     G = Rotation.from_rotvec([[[0, 0, 0.3], [0, 0.4, 0]]]).as_matrix()  # (F=1, J=2)
     ch = ChainJoint(0, np.array([0]), np.array([0.5]), 0.8)
@@ -209,7 +209,7 @@ def test_chain_interpolation_is_constant_beyond_the_source_chain():
 
 
 def test_mapping_must_be_one_to_one():
-    from retarget.mapping import JointMapping
+    from retarget.motion_transfer.mapping import JointMapping
 
     sk = load_rig("human").skeleton
     with pytest.raises(SpecificationError, match="one-to-one"):

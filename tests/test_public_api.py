@@ -24,5 +24,5 @@ def test_cli_help_lists_every_available_command(capsys):
         except ModuleNotFoundError:
             continue
         assert mod.NAME in text
-        sub = parser._subparsers._group_actions[0].choices[mod.NAME]  # noqa: SLF001 - argparse internals
+        sub = parser._subparsers._group_actions[0].choices[mod.NAME]
         assert "example" in (sub.description or "").lower(), f"{mod.NAME} --help shows no example"

@@ -3,8 +3,8 @@
 import numpy as np
 
 from mocap import load_rig
+from mocap.filtering import lowpass_motion, lowpass_q
 from mocap.motion import Motion
-from retarget.smoothing import lowpass_motion, lowpass_q
 
 
 def test_lowpass_removes_jitter_without_lag():

@@ -9,7 +9,7 @@ from mocap.kinematics import (
     point_jacobian,
 )
 from mocap.markers import MarkerSet, MarkerSpec
-from retarget import symbolic
+from retarget.ik import codegen, symbolic
 
 
 def random_poses(sk, n, rng):
@@ -102,10 +102,10 @@ def test_functions_are_named_and_symbols_match_python_names(human):
 def test_structure_key_ignores_geometry_but_not_structure(human):
     sk = human.skeleton
     scaled = human.on_skeleton(sk.scaled(1.1)).with_offsets(np.asarray(human.offsets) * 0.9)
-    assert symbolic.structure_key(human) == symbolic.structure_key(scaled)
+    assert codegen.structure_key(human) == codegen.structure_key(scaled)
     fewer = MarkerSet(sk, human.markers[:-1])
-    assert symbolic.structure_key(fewer) != symbolic.structure_key(human)
-    assert symbolic.structure_key(human, "a") != symbolic.structure_key(human, "b")
+    assert codegen.structure_key(fewer) != codegen.structure_key(human)
+    assert codegen.structure_key(human, "a") != codegen.structure_key(human, "b")
 
 
 @pytest.mark.parametrize("loss", symbolic.LOSSES)
@@ -169,9 +169,10 @@ def test_step_holds_a_dof_pushed_against_its_bound():
 
 def test_compiled_and_virtual_machine_functions_agree(human, tmp_path):
     """The gcc-compiled library gives the virtual machine's numbers; the cache is reused."""
-    if symbolic.find_compiler() is None:
+    if codegen.find_compiler() is None:
         pytest.skip("no C compiler on this machine: the compiled path cannot be checked")
-    from retarget.ik import IKOptions, _lm_functions
+    from retarget.ik import IKOptions
+    from retarget.ik.solver import _lm_functions
 
     cf = _lm_functions(human, IKOptions(), None)  # the shared cache (compiled once per machine)
     assert cf.compiled and cf.library.exists()
@@ -185,13 +186,13 @@ def test_compiled_and_virtual_machine_functions_agree(human, tmp_path):
     b = [np.asarray(v) for v in vm(*args)]
     for x, y in zip(a, b):
         np.testing.assert_allclose(x, y, rtol=1e-10, atol=1e-14)
-    again = symbolic.compile_functions([vm, symbolic.ik_cost_function(human)], cf.library.parent.name,
+    again = codegen.compile_functions([vm, symbolic.ik_cost_function(human)], cf.library.parent.name,
                                        directory=cf.library.parent.parent)
     assert again.compiled and again.seconds < 1.0  # found in the cache, not rebuilt
 
 
 def test_compile_false_uses_the_virtual_machine(human, tmp_path):
-    cf = symbolic.compile_functions([symbolic.ik_cost_function(human)], "k", compile=False, directory=tmp_path)
+    cf = codegen.compile_functions([symbolic.ik_cost_function(human)], "k", compile=False, directory=tmp_path)
     assert not cf.compiled and "switched off" in cf.note and not any(tmp_path.iterdir())
 
 
@@ -219,15 +220,16 @@ def test_composite_rigid_body_normal_equations_equal_the_jacobian_products(which
 
 
 def test_a_cached_library_is_loaded_without_building_the_graphs(human):
-    if symbolic.find_compiler() is None:
+    if codegen.find_compiler() is None:
         pytest.skip("no C compiler on this machine: nothing is cached")
-    from retarget.ik import IKOptions, _lm_functions
+    from retarget.ik import IKOptions
+    from retarget.ik.solver import _lm_functions
 
     cf = _lm_functions(human, IKOptions(), None)
 
     def must_not_build():
         raise AssertionError("the graphs were built although the library is cached")
 
-    again = symbolic.compile_functions(must_not_build, cf.library.parent.name, names=["ik_step", "ik_cost"],
+    again = codegen.compile_functions(must_not_build, cf.library.parent.name, names=["ik_step", "ik_cost"],
                                        directory=cf.library.parent.parent)
     assert again.compiled and set(again.functions) == {"ik_step", "ik_cost"}

@@ -300,8 +300,8 @@ def test_realistic_preset_and_overrides():
 
 # --- randomness ----------------------------------------------------------------------------------------
 def test_deterministic_for_a_seed_and_different_for_another():
-    kw = dict(noise_mm=1.0, gap_fraction=0.02, swaps=1, spikes=1, soft_tissue_mm=2.0,
-              subject=SubjectSpec(segment_scale=0.1, misplace_m=0.02))
+    kw = {"noise_mm": 1.0, "gap_fraction": 0.02, "swaps": 1, "spikes": 1, "soft_tissue_mm": 2.0,
+              "subject": SubjectSpec(segment_scale=0.1, misplace_m=0.02)}
     a, ta = capture("walk", 1.5, seed=7, **kw)
     b, tb = capture("walk", 1.5, seed=7, **kw)
     c, tc = capture("walk", 1.5, seed=8, **kw)

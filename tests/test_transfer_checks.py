@@ -22,12 +22,12 @@ from mocap.rigs import load_rig, rig_from_dict
 from mocap.units import ZUP_FROM_YUP
 from retarget import motion_metrics as mm
 from retarget.contacts import ContactOptions, contact_phases, detect_contacts
-from retarget.dof_projection import (
+from retarget.motion_transfer import TransferOptions, transfer
+from retarget.motion_transfer.dof_projection import (
     project_rotations,
     rotation_from_dofs,
     unwrap_within_limits,
 )
-from retarget.transfer import TransferOptions, transfer
 
 ROTATION_ONLY = TransferOptions(contacts=False)
 
@@ -222,7 +222,7 @@ def test_contact_detection_finds_the_synthetic_truth(walk):
     r = transfer(m, m.skeleton, options=ROTATION_ONLY)  # contact points of the human rig
     from mocap.kinematics import attached_point_positions, forward_kinematics
 
-    pts = [p for p in _points(m.skeleton)]
+    pts = list(_points(m.skeleton))
     x = attached_point_positions(forward_kinematics(m.skeleton, m.q), [p.joint for p in pts], [p.offset for p in pts])
     det = detect_contacts(x, m.rate)
     tru = np.stack([truth[p.name] for p in pts], axis=1)
@@ -237,7 +237,7 @@ def test_contact_detection_finds_the_synthetic_truth(walk):
 
 def _points(skeleton):
     from retarget.contacts import foot_points
-    from retarget.mapping import label_joints
+    from retarget.motion_transfer.mapping import label_joints
 
     return foot_points(skeleton, label_joints(skeleton), load_rig("human").sites)
 
@@ -299,7 +299,7 @@ def test_detection_thresholds_scale_with_the_figure():
 def test_point_ik_weights_per_axis():
     """Heel and ball of one foot held where they stand, the heel asked 3 cm up: with the height
     weighted less the points slide less and the heights give way; (P,) weights are (P, 3) ones."""
-    from retarget.contact_ik import PointIK, correction_weights
+    from retarget.ik.point_ik import PointIK, correction_weights
 
     sk = load_rig("human").skeleton
     pts = [p for p in _points(sk) if p.side == "l" and p.role in ("heel", "ball")]

@@ -55,10 +55,14 @@ def test_transfer_to_a_bvh_skeleton_with_a_map(walk_bvh, tmp_path):
     (["--target", "dragon"], "unknown target 'dragon'"),
     (["--target", "game", "--map", "nope"], "mapping file 'nope' not found"),
     (["--target", "game", "--map", "example"], "has no joint"),
-    (["--target", "game", "--root-scale", "-2"], "--root-scale must be positive"),
+    (["--target", "game", "--root-scale", "-2"], "--root-scale: must be a positive number"),
 ])
 def test_bad_input_exits_2_with_a_message(walk_bvh, tmp_path, capsys, args, message):
-    assert main(["transfer", str(walk_bvh), "-o", str(tmp_path / "o.bvh"), *args]) == 2
+    try:
+        code = main(["transfer", str(walk_bvh), "-o", str(tmp_path / "o.bvh"), *args])
+    except SystemExit as exc:  # options are checked while parsing (argparse exits with 2)
+        code = exc.code
+    assert code == 2
     assert message in capsys.readouterr().err
 
 

@@ -7,7 +7,7 @@ import pytest
 from test_transfer_support import REAL_BVH, real_bvh, synth_motion
 
 from mocap.motion import Motion
-from retarget.transfer import transfer
+from retarget.motion_transfer import transfer
 
 pytestmark = [pytest.mark.slow, pytest.mark.skipif(not REAL_BVH, reason="tests/data/real/bvh not present")]
 

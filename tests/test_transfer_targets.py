@@ -14,7 +14,7 @@ from test_transfer_support import synth_motion
 
 from mocap.errors import SpecificationError
 from mocap.rigs import load_rig
-from retarget.transfer import TransferOptions, transfer
+from retarget.motion_transfer import TransferOptions, transfer
 
 MOTIONS = ("walk", "run", "jump")
 
@@ -37,9 +37,9 @@ def _check_feet(report, *, skating_mm=2.0):
 def fitted():
     """Synthetic captures (2 mm marker noise, 5 % gaps) fitted by marker IK and low-passed at 10 Hz,
     as the pipeline hands them to the transfer: their feet jitter where the truth stands still."""
+    from mocap.filtering import lowpass_motion
     from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
     from retarget.ik import MarkerIK
-    from retarget.smoothing import lowpass_motion
 
     ik = MarkerIK(load_rig("human").markers)
     out = {}

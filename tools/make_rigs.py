@@ -1,6 +1,7 @@
 """Regenerate the built-in rig data files in mocap/rigs/ (run: python tools/make_rigs.py).
 
-The rigs are data (JSON) so users can read, copy and edit them; this script is only how the numbers
+The rigs are data (JSON) so users can read, copy and edit them
+this script is only how the numbers
 were laid out, with the anatomy written once per side and mirrored. Conventions: docs/CONVENTIONS.md.
 """
 
@@ -90,17 +91,23 @@ def human():
     J = [by[n] for n in order]
 
     # Plug-in Gait style full-body marker set (41 markers: PiG's 39 plus the 5th metatarsal heads).
-    marker("LFHD", "head", [0.09, 0.06, 0.09]); marker("RFHD", "head", [0.09, -0.06, 0.09])
-    marker("LBHD", "head", [-0.08, 0.06, 0.11]); marker("RBHD", "head", [-0.08, -0.06, 0.11])
-    marker("C7", "spine_upper", [-0.08, 0, 0.16]); marker("T10", "spine_mid", [-0.10, 0, 0.05])
-    marker("CLAV", "spine_upper", [0.08, 0, 0.12]); marker("STRN", "spine_mid", [0.11, 0, 0.10])
+    marker("LFHD", "head", [0.09, 0.06, 0.09])
+    marker("RFHD", "head", [0.09, -0.06, 0.09])
+    marker("LBHD", "head", [-0.08, 0.06, 0.11])
+    marker("RBHD", "head", [-0.08, -0.06, 0.11])
+    marker("C7", "spine_upper", [-0.08, 0, 0.16])
+    marker("T10", "spine_mid", [-0.10, 0, 0.05])
+    marker("CLAV", "spine_upper", [0.08, 0, 0.12])
+    marker("STRN", "spine_mid", [0.11, 0, 0.10])
     marker("RBAK", "spine_upper", [-0.10, -0.08, 0.06])
-    marker("LASI", "pelvis", [0.07, 0.12, 0.08]); marker("RASI", "pelvis", [0.07, -0.12, 0.08])
-    marker("LPSI", "pelvis", [-0.10, 0.045, 0.10]); marker("RPSI", "pelvis", [-0.10, -0.045, 0.10])
+    marker("LASI", "pelvis", [0.07, 0.12, 0.08])
+    marker("RASI", "pelvis", [0.07, -0.12, 0.08])
+    marker("LPSI", "pelvis", [-0.10, 0.045, 0.10])
+    marker("RPSI", "pelvis", [-0.10, -0.045, 0.10])
     for side, P in (("l", "L"), ("r", "R")):
         s = 1 if side == "l" else -1
 
-        def m(v):
+        def m(v, s=s):
             return [v[0], s * v[1], v[2]]
 
         marker(f"{P}SHO", f"clavicle_{side}", m([0.0, 0.17, 0.04]))
@@ -135,9 +142,10 @@ def human():
 
 
 def human_calibration_postures():
-    """What the subject holds while the calibration takes it as known (see retarget.calibration_posture).
+    """What the subject holds while the calibration takes it as known (see retarget.calibration.posture).
 
-    Only the DOFs whose zero the Plug-in Gait markers cannot fix are stated; the rest come from the
+    Only the DOFs whose zero the Plug-in Gait markers cannot fix are stated
+    the rest come from the
     markers. Common to all: trunk upright, head level and looking ahead, clavicles neutral, feet and
     toes flat on the floor. The arms differ: "relaxed" (at the sides the way mocap.synth's standing
     poses and the start of its ROM hold them: forearms 20° pronated, wrists 5° flexed), "T" (out to
@@ -218,10 +226,15 @@ def game():
         P[name] = [float(v) for v in pos]
         par[name] = parent
 
-    c = np.cos(np.radians(45)); s = np.sin(np.radians(45))
+    c = np.cos(np.radians(45))
+    s = np.sin(np.radians(45))
     j("Hips", None, [0, 102, 0])
-    j("Spine", "Hips", [0, 112, -1]); j("Spine1", "Spine", [0, 124, -1]); j("Spine2", "Spine1", [0, 137, -1])
-    j("Neck", "Spine2", [0, 153, 0]); j("Head", "Neck", [0, 162, 1]); j("HeadTop_End", "Head", [0, 184, 2])
+    j("Spine", "Hips", [0, 112, -1])
+    j("Spine1", "Spine", [0, 124, -1])
+    j("Spine2", "Spine1", [0, 137, -1])
+    j("Neck", "Spine2", [0, 153, 0])
+    j("Head", "Neck", [0, 162, 1])
+    j("HeadTop_End", "Head", [0, 184, 2])
     for side, sx in (("Left", 1), ("Right", -1)):
         j(f"{side}Shoulder", "Spine2", [sx * 4, 148, 0])
         sh = np.array([sx * 18.0, 147.0, 0.0])

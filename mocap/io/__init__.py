@@ -26,25 +26,25 @@ from typing import Any
 import numpy as np
 
 from mocap.errors import FormatError, SpecificationError
-from mocap.interpolation import Keyframes
 from mocap.io import bvh, c3d, gltf, gltf_read, mot, trc
 from mocap.io.mot import CoordinateTable
+from mocap.keyframes import Keyframes
 from mocap.markers import Trajectories
 from mocap.motion import Motion
 
 __all__ = [
-    "load",
-    "save",
-    "parse_bytes",
-    "trajectories_from_motion",
-    "CoordinateTable",
     "READERS",
     "WRITERS",
+    "CoordinateTable",
     "bvh",
     "c3d",
     "gltf",
     "gltf_read",
+    "load",
     "mot",
+    "parse_bytes",
+    "save",
+    "trajectories_from_motion",
     "trc",
 ]
 

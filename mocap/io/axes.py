@@ -14,7 +14,7 @@ import numpy as np
 from mocap.errors import SpecificationError
 from mocap.units import UP_AXES, metres_per_unit, zup_from_up
 
-__all__ = ["resolve_units", "resolve_up", "guess_up", "UNIT_NAMES"]
+__all__ = ["UNIT_NAMES", "guess_up", "resolve_units", "resolve_up"]
 
 #: Canonical short names of the length units the formats use.
 UNIT_NAMES = ("m", "cm", "mm", "dm", "in", "ft")

@@ -75,7 +75,7 @@ from mocap.motion import Motion
 from mocap.rotations import AXIS_VECTORS, euler_from_matrix, matrix_from_axis_angle
 from mocap.skeleton import ROTATION, TRANSLATION, Dof, Skeleton
 
-__all__ = ["read", "parse", "write", "to_text", "ROOT_OFFSET_MODES", "BVH_CHANNELS"]
+__all__ = ["BVH_CHANNELS", "ROOT_OFFSET_MODES", "parse", "read", "to_text", "write"]
 
 ROOT_OFFSET_MODES = ("replace", "add")
 

@@ -62,7 +62,7 @@ from mocap.io.axes import guess_up, resolve_units, resolve_up
 from mocap.io.textfile import Source, read_source
 from mocap.markers import Trajectories, unique_names
 
-__all__ = ["read", "parse", "write", "to_bytes", "ENGINES"]
+__all__ = ["ENGINES", "parse", "read", "to_bytes", "write"]
 
 ENGINES = ("numpy", "py-c3d")
 _PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}

@@ -32,14 +32,12 @@ from pathlib import Path
 import numpy as np
 
 from mocap.atomic import atomic_write_bytes
+from mocap.channels import channel_layout, channels_from_q
 from mocap.errors import FormatError, SpecificationError
-from mocap.interpolation import (
-    Keyframes,
-    channel_layout,
-    channels_from_q,
-    quaternion_multiply,
-)
+from mocap.keyframes import Keyframes
 from mocap.motion import Motion
+from mocap.quaternions import quaternion_multiply
+from mocap.skeleton import ROTATION
 from mocap.units import YUP_FROM_ZUP
 
 __all__ = ["GLTF_INTERPOLATION", "ROOT_NODE_NAME", "gltf_document", "node_layout", "save_gltf", "to_bytes", "write"]
@@ -149,8 +147,6 @@ def _rest_globals(skeleton, nodes: list[dict], root_R: np.ndarray) -> np.ndarray
 
 
 def _tips(skeleton) -> list[tuple[int, np.ndarray]]:
-    from mocap.skeleton import ROTATION
-
     J = skeleton.n_joints
     has_child = np.zeros(J, dtype=bool)
     has_child[skeleton.parents[skeleton.parents >= 0]] = True

@@ -197,7 +197,7 @@ def read(path: str | Path, *, rate: float | None = None, animation: int = 0) -> 
     k = 0
     for (name, _, _, _, dofs) in rows:
         n = len(dofs)
-        by_name[name] = [] if n == 0 else [c for c in q_cols[k:k + (1 if n == 3 else 2)]]
+        by_name[name] = [] if n == 0 else list(q_cols[k:k + (1 if n == 3 else 2)])
         k += 0 if n == 0 else (1 if n == 3 else 2)
     q = np.concatenate([np.concatenate(by_name[nm], axis=1) for nm in sk.joint_names if by_name[nm]]
                        or [np.zeros((F, 0))], axis=1)

@@ -27,7 +27,7 @@ from mocap.atomic import atomic_write_bytes
 from mocap.errors import FormatError, SpecificationError
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
 
-__all__ = ["CoordinateTable", "read", "parse", "write", "to_text", "is_translation_name"]
+__all__ = ["CoordinateTable", "is_translation_name", "parse", "read", "to_text", "write"]
 
 _TRANSLATION = re.compile(r".*_t[xyz]$", re.IGNORECASE)
 

@@ -13,7 +13,7 @@ from mocap.markers import Trajectories
 from mocap.motion import Motion
 from mocap.units import zup_from_up
 
-__all__ = ["summarize", "format_summary", "gap_runs"]
+__all__ = ["format_summary", "gap_runs", "summarize"]
 
 
 def gap_runs(missing: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -13,7 +13,7 @@ from pathlib import Path
 
 from mocap.errors import FormatError
 
-__all__ = ["read_source", "decode_text", "parse_float", "parse_int", "Source"]
+__all__ = ["Source", "decode_text", "parse_float", "parse_int", "read_source"]
 
 _INT = re.compile(r"[+-]?[0-9]+")
 

@@ -33,7 +33,7 @@ from mocap.io.axes import guess_up, resolve_units, resolve_up
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
 from mocap.markers import Trajectories, unique_names
 
-__all__ = ["read", "parse", "write", "to_text", "REQUIRED_HEADER"]
+__all__ = ["REQUIRED_HEADER", "parse", "read", "to_text", "write"]
 
 REQUIRED_HEADER = ("DataRate", "NumFrames", "NumMarkers", "Units")
 

@@ -22,7 +22,7 @@ from mocap.rotations import AXIS_VECTORS
 from mocap.skeleton import ROTATION, TRANSLATION, Dof, Skeleton
 from mocap.units import metres_per_unit, zup_from_up
 
-__all__ = ["Rig", "Site", "RIG_NAMES", "load_rig", "rig_from_dict", "rig_from_file", "rig_to_dict"]
+__all__ = ["RIG_NAMES", "Rig", "Site", "load_rig", "rig_from_dict", "rig_from_file", "rig_to_dict"]
 
 RIG_NAMES = ("human", "game", "humanoid_robot", "robot_arm", "car")
 
@@ -88,7 +88,7 @@ def rig_from_dict(data: dict, *, source: str = "<dict>") -> Rig:
         s = metres_per_unit(units)
         C = zup_from_up(up)
         rows = []
-        for ji, jd in enumerate(data["joints"]):
+        for _ji, jd in enumerate(data["joints"]):
             jname = jd["name"]
             where = f"{source}: joint {jname!r}"
             offset = C @ (np.asarray(jd.get("offset", [0, 0, 0]), dtype=float) * s)
@@ -142,7 +142,7 @@ def rig_from_dict(data: dict, *, source: str = "<dict>") -> Rig:
 def _calibration_posture(section, skeleton: Skeleton, C: np.ndarray, source: str) -> dict:
     """One of the rig's ``calibration_postures`` (``degrees``, ``level``, …), level directions turned to Z up.
 
-    What a subject holds while a calibration takes it as known (``retarget.calibration_posture`` reads
+    What a subject holds while a calibration takes it as known (``retarget.calibration.posture`` reads
     it); the names are checked here so a typo is reported with the file.
     """
     if not isinstance(section, dict):

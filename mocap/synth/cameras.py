@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocap.arrays import frozen_array
 from mocap.errors import SpecificationError
 from mocap.synth.spec import OpticalSpec
 
@@ -19,12 +20,6 @@ __all__ = ["UNDISTORT_CRITERIA", "Camera", "ring_of_cameras"]
 
 #: ``cv2.undistortPoints`` runs only 5 iterations by default (µm errors at 5 m); iterate to convergence.
 UNDISTORT_CRITERIA = (3, 50, 1e-12)  # cv2.TERM_CRITERIA_COUNT + cv2.TERM_CRITERIA_EPS
-
-
-def _frozen(a) -> np.ndarray:
-    a = np.array(a, dtype=float, copy=True)
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -44,7 +39,7 @@ class Camera:
             a = np.asarray(getattr(self, field_name), dtype=float)
             if a.shape != shape:
                 raise SpecificationError(f"camera {self.name!r}: {field_name} must have shape {shape}, got {a.shape}")
-            object.__setattr__(self, field_name, _frozen(a))
+            object.__setattr__(self, field_name, frozen_array(a))
         import cv2
 
         corners = np.array([[0, 0], [self.width - 1, 0], [0, self.height - 1], [self.width - 1, self.height - 1],

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from mocap.errors import SpecificationError
-from mocap.kinematics import forward_kinematics
+from mocap.kinematics import rest_transforms
 from mocap.rotations import matrix_from_axis_angle
 from mocap.synth.subject import Subject
 
@@ -106,7 +106,7 @@ def _site(subject: Subject, name: str):
 def feet_of(subject: Subject) -> tuple[Foot, Foot]:
     """The left and right :class:`Foot` of a subject with the ``human`` rig's joint and site names."""
     sk = subject.skeleton
-    T0 = forward_kinematics(sk, sk.zero_pose(1))[0]
+    T0 = rest_transforms(sk)
     out = []
     for side in ("l", "r"):
         hip, knee, ankle, toe = (sk.joint_index(f"{n}_{side}") for n in ("hip", "knee", "ankle", "toe"))

@@ -117,7 +117,8 @@ def gait_params(running: bool, *, speed: float = 1.0, leg_scale: float = 1.0,
                     push_pitch=min(52 * _DEG + 10 * _DEG * (speed - 1.0), 56 * _DEG))
     if rng is None:
         return p
-    jit = lambda v, rel: v * (1.0 + rng.uniform(-rel, rel))
+    def jit(v, rel):
+        return v * (1.0 + rng.uniform(-rel, rel))
     return replace(p, period=jit(p.period, 0.03), step_width=jit(p.step_width, 0.15),
                    toe_out=p.toe_out + rng.uniform(-2, 2) * _DEG, arm_swing=jit(p.arm_swing, 0.15),
                    strike_pitch=jit(p.strike_pitch, 0.1), push_pitch=jit(p.push_pitch, 0.08),
@@ -288,7 +289,7 @@ def _gait_once(subject: Subject, feet: tuple[Foot, Foot], p: GaitParams, phase0:
         pose.set("head_twist", 0.1 * yaw + w["head_twist"](t))
         pose.set("head_bend", w["head_bend"](t))
         # --- arms swing against the legs -----------------------------------------------------------
-        for i, (side, off) in enumerate((("l", 0.0), ("r", 0.5))):
+        for side, off in (("l", 0.0), ("r", 0.5)):
             swing = -np.cos(2.0 * np.pi * (phi - off))  # −1 when this side's heel strikes (its arm is back)
             pose.set(f"shoulder_{side}_abd", p.arm_abduction + w[f"abd_{side}"](t))
             pose.set(f"shoulder_{side}_flex", p.arm_offset + p.arm_swing * (1.0 + w[f"amp_{side}"](t)) * swing)

@@ -146,7 +146,7 @@ def _jump_once(subject: Subject, feet, *, seconds: float, rate: float, speed: fl
 
     def free(tt: np.ndarray) -> np.ndarray:
         out = np.zeros((tt.size, 2), dtype=bool)
-        for (t0, t_down, t_off, t_land, *_rest) in events:
+        for (_t0, _t_down, t_off, t_land, *_rest) in events:
             out[(tt >= t_off) & (tt < t_land)] = True
         return out
 
@@ -176,7 +176,7 @@ def _jump_once(subject: Subject, feet, *, seconds: float, rate: float, speed: fl
 
     # --- the body ---------------------------------------------------------------------------------
     track = KeyTrack(sided(ARMS_DOWN))
-    upright = dict(pelvis_x=0.0, pelvis_tilt=0.0, spine_lower_flex=0.0, spine_mid_flex=0.0, neck_flex=0.0)
+    upright = {"pelvis_x": 0.0, "pelvis_tilt": 0.0, "spine_lower_flex": 0.0, "spine_mid_flex": 0.0, "neck_flex": 0.0}
     for (t0, t_down, t_off, t_land, t_abs, t_up, _v, dip, land) in events:
         track.key(t0, **upright)
         track.key(t_down, pelvis_x=dip[1], pelvis_tilt=30 * _D, spine_lower_flex=10 * _D, spine_mid_flex=8 * _D,

@@ -14,7 +14,10 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mocap.kinematics import attached_point_positions, forward_kinematics
+from mocap.kinematics import (
+    attached_point_positions,
+    rest_transforms,
+)
 from mocap.synth.subject import Subject
 
 __all__ = ["Capsules", "body_capsules", "effective_radii", "hidden_from"]
@@ -76,7 +79,7 @@ def _point_segment_distance(p: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.n
 def effective_radii(subject: Subject, capsules: Capsules) -> np.ndarray:
     """``(M, K)`` radius of each capsule as an occluder of each marker (reduced near the marker's own skin)."""
     sk = subject.skeleton
-    T = forward_kinematics(sk, sk.zero_pose(1))
+    T = rest_transforms(sk)[None]
     a, b = capsules.ends(T)
     m = attached_point_positions(T, subject.markers.joints, subject.markers.offsets)[0]  # (M, 3)
     d = _point_segment_distance(m[:, None, :], a[0][None], b[0][None])  # (M, K)

@@ -2,7 +2,7 @@
 
 It starts standing still for a second (time-scaled with the rest) in the ``human`` rig's ``relaxed``
 calibration posture: trunk upright, head level, arms relaxed at the sides, feet flat (what a
-calibration takes as known there, see ``retarget.calibration_posture``). Then, with both feet
+calibration takes as known there, see ``retarget.calibration.posture``). Then, with both feet
 planted: the neck and head (flexion, side bend, twist), the arms (raise to
 the side and overhead, forward and back, horizontal flexion and extension, rotation, elbows with
 forearm rotation, wrists, shoulder shrugs), the trunk (forward and back bend, side bends, twist, with
@@ -61,8 +61,10 @@ _LEG_STRETCH = 10.0  # seconds from lift-off to touch-down at speed 1
 def _upper_body(track: KeyTrack, s: float) -> float:
     """Key the neck, arms and trunk segments (times × ``s``); returns the time the trunk is done."""
     d = _D
-    k = lambda t, **v: track.key(t * s, **v)
-    b = lambda t, **v: track.both(t * s, **v)
+    def k(t, **v):
+        return track.key(t * s, **v)
+    def b(t, **v):
+        return track.both(t * s, **v)
     # neck and head
     k(1.0, neck_flex=0, head_flex=0)
     k(2.0, neck_flex=40 * d, head_flex=25 * d)
@@ -104,9 +106,9 @@ def _upper_body(track: KeyTrack, s: float) -> float:
     b(29.0, **{"shoulder_{}_abd": ARMS_DOWN["shoulder_{}_abd"], "shoulder_{}_flex": ARMS_DOWN["shoulder_{}_flex"],
                "elbow_{}_flex": ARMS_DOWN["elbow_{}_flex"]})
     # trunk and pelvis
-    zero = dict(spine_lower_flex=0, spine_mid_flex=0, spine_upper_flex=0, spine_lower_bend=0, spine_mid_bend=0,
-                spine_upper_bend=0, spine_mid_twist=0, spine_upper_twist=0, pelvis_tilt=0, pelvis_yaw=0,
-                pelvis_x=0, pelvis_y=0, pelvis_height=0.99, neck_flex=0)
+    zero = {"spine_lower_flex": 0, "spine_mid_flex": 0, "spine_upper_flex": 0, "spine_lower_bend": 0, "spine_mid_bend": 0,
+                "spine_upper_bend": 0, "spine_mid_twist": 0, "spine_upper_twist": 0, "pelvis_tilt": 0, "pelvis_yaw": 0,
+                "pelvis_x": 0, "pelvis_y": 0, "pelvis_height": 0.99, "neck_flex": 0}
     k(29.0, **zero)
     k(30.2, spine_lower_flex=40 * d, spine_mid_flex=27 * d, spine_upper_flex=27 * d, pelvis_tilt=35 * d,
       pelvis_x=-0.12, pelvis_height=0.97, neck_flex=-10 * d)                 # forward bend

@@ -13,7 +13,7 @@ from collections.abc import Callable
 
 import numpy as np
 
-from mocap.kinematics import forward_kinematics
+from mocap.kinematics import rest_transforms
 from mocap.synth.curves import wander
 from mocap.synth.foot import Foot
 from mocap.synth.keytrack import KeyTrack
@@ -65,7 +65,7 @@ def footprints(subject: Subject, feet: tuple[Foot, ...], *, extra_width: float =
                x: float = 0.0) -> tuple[Footprint, ...]:
     """Feet under the hips (as in the rest pose) moved apart by ``extra_width``, turned out by ``toe_out``."""
     sk = subject.skeleton
-    T = forward_kinematics(sk, sk.zero_pose(1))[0]
+    T = rest_transforms(sk)
     out = []
     for foot in feet:
         y = T[foot.ankle, 1, 3] + foot.sign * extra_width / 2.0
@@ -218,15 +218,15 @@ def squat(subject: Subject, feet, *, seconds: float, rate: float, speed: float =
     lean = 16 * _D
     for _ in range(4):
         track = KeyTrack(sided(ARMS_DOWN) | {"pelvis_height": 0.99})
-        rest = dict(pelvis_height=0.99, pelvis_x=0.0, pelvis_tilt=0.0, spine_lower_flex=0.0, spine_mid_flex=0.0,
-                    neck_flex=0.0, head_flex=0.0)
+        rest = {"pelvis_height": 0.99, "pelvis_x": 0.0, "pelvis_tilt": 0.0, "spine_lower_flex": 0.0, "spine_mid_flex": 0.0,
+                    "neck_flex": 0.0, "head_flex": 0.0}
         arms_rest = {"shoulder_{}_flex": 4 * _D, "elbow_{}_flex": 12 * _D}
         for t, depth in zip(starts, depths):
             height, shift = crouch(subject, feet, prints, thigh=(1.0 - depth) * 30 * _D, lean=lean)
             down, low, up = t + 0.45 * period, t + 0.55 * period, t + period
-            low_pose = dict(pelvis_height=height, pelvis_x=shift, pelvis_tilt=24 * _D * depth,
-                            spine_lower_flex=8 * _D * depth, spine_mid_flex=6 * _D * depth,
-                            neck_flex=-14 * _D * depth, head_flex=-10 * _D * depth)
+            low_pose = {"pelvis_height": height, "pelvis_x": shift, "pelvis_tilt": 24 * _D * depth,
+                            "spine_lower_flex": 8 * _D * depth, "spine_mid_flex": 6 * _D * depth,
+                            "neck_flex": -14 * _D * depth, "head_flex": -10 * _D * depth}
             arms_out = {"shoulder_{}_flex": 80 * _D * depth, "elbow_{}_flex": 8 * _D}
             track.key(t, **rest).both(t, **arms_rest)
             track.key(down, **low_pose).key(low, **low_pose).both(down, **arms_out).both(low, **arms_out)

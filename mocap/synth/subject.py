@@ -15,7 +15,10 @@ from dataclasses import dataclass
 import numpy as np
 
 from mocap.errors import SpecificationError
-from mocap.kinematics import attached_point_positions, forward_kinematics
+from mocap.kinematics import (
+    attached_point_positions,
+    rest_transforms,
+)
 from mocap.markers import MarkerSet
 from mocap.rigs import Rig, Site, load_rig, rig_to_dict
 from mocap.skeleton import Skeleton
@@ -180,7 +183,7 @@ def _stand_on_floor(skeleton: Skeleton, sites: tuple[Site, ...]) -> Skeleton:
     soles = [names[n] for n in SOLE_SITES if n in names]
     if not soles:
         return skeleton
-    T = forward_kinematics(skeleton, skeleton.zero_pose(1))
+    T = rest_transforms(skeleton)[None]
     pj = np.array([skeleton.joint_index(s.joint) for s in soles])
     z = attached_point_positions(T, pj, np.array([s.offset for s in soles]))[0, :, 2]
     offsets = skeleton.offsets.copy()
@@ -212,7 +215,7 @@ def draw_subject(spec: SubjectSpec | None = None, *, rng: np.random.Generator, b
     nominal = mset.offsets * seg[mset.joints][:, None]
     offsets = nominal + _misplacements(nominal, mset.joints, _bone_axes(scaled, sites), spec.misplace_m, rng)
     # Keep markers above the floor in the rest pose (a misplaced heel marker must not sink into it).
-    T = forward_kinematics(scaled, scaled.zero_pose(1))[0]
+    T = rest_transforms(scaled)
     R = T[mset.joints, :3, :3]
     world = np.einsum("mab,mb->ma", R, offsets) + T[mset.joints, :3, 3]
     lift = np.maximum(0.0, _MARKER_FLOOR_CLEARANCE - world[:, 2])

@@ -1,0 +1,592 @@
+"""A CasADi marker model parameterised by segment scales and marker offsets, and its joint solver.
+
+The model of one frame is the project's joint transform (``docs/CONVENTIONS.md``) with two kinds of
+extra unknowns::
+
+    parent_T_joint = Translate(scale[g(j)] · offset₀[j] + Σ translation DOFs) · R_rest · R(axis₁, q₁) · …
+    marker_world[m] = world_T_joint[joint[m]] @ offset[m]
+
+``scale (S,)`` holds one factor per *length parameter*: every non-root joint whose template offset is
+not zero has one (the segment that ends at that joint — :meth:`mocap.Skeleton.scaled`'s convention);
+the offset keeps its direction. ``offset (3, M)`` are the markers' positions in their joint frames.
+The forward kinematics is :func:`retarget.ik.symbolic.marker_positions_sx` (the IK's graph, which takes the
+offsets as symbols); this module only makes the joint offsets a function of the scales.
+
+Named CasADi functions (input and output names equal the Python names)::
+
+    markers(q, scale, offset) -> (positions)                       positions (3, M) metres
+    frame_jacobian(q, scale, offset) -> (positions, jacobian)      jacobian (3M, D + S + 3M)
+    joints(q, scale) -> (origins)                                  origins (3, J) metres
+
+The joint problem over ``K`` frames (see :mod:`retarget.calibration` for the objective) has an arrow-shaped
+Hessian: every frame's pose couples only to the shared shape parameters ``θ = (scale, offset)``.
+:func:`solve_joint` is a bounded Levenberg–Marquardt (Gauss–Newton) solver that eliminates the poses by
+a Schur complement each iteration, as bundle adjustment does; :func:`solve_joint_ipopt` hands the same
+objective to IPOPT through ``casadi.nlpsol`` (exact Hessian; a reference for small ``K`` — building the
+SX Hessian takes ~20 s at ``K = 30`` on two cores, where the Schur solver is done in a few seconds).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import glob
+import os
+import time
+from collections.abc import Iterator
+from dataclasses import dataclass, field
+from typing import NamedTuple
+
+import casadi as ca
+import numpy as np
+
+from mocap.kinematics import rest_transforms
+from mocap.markers import MarkerSet
+from mocap.skeleton import Skeleton
+from retarget.calibration.posture import PostureTerms, posture_cost, posture_cost_sx
+from retarget.ik.symbolic import forward_kinematics_sx, marker_positions_sx
+
+__all__ = [
+    "CalibrationModel",
+    "JointProblem",
+    "JointSolution",
+    "mirror_joint_name",
+    "parameter_sd",
+    "shape_information",
+    "single_threaded_blas",
+    "solve_joint",
+    "solve_joint_ipopt",
+]
+
+_EPS_LEN = 1e-6  # offsets shorter than this (m) are not segments
+
+
+def mirror_joint_name(name: str) -> str | None:
+    """The left/right counterpart of a joint name (``knee_l`` ↔ ``knee_r``, ``LeftArm`` ↔ ``RightArm``)."""
+    for a, b in (("_l", "_r"), ("_L", "_R"), (".L", ".R"), (".l", ".r")):
+        if name.endswith(a):
+            return name[: -len(a)] + b
+        if name.endswith(b):
+            return name[: -len(b)] + a
+    for a, b in (("Left", "Right"), ("left", "right"), ("l_", "r_"), ("L_", "R_")):
+        if name.startswith(a):
+            return b + name[len(a):]
+        if name.startswith(b):
+            return a + name[len(b):]
+    return None
+
+
+@dataclass(frozen=True, eq=False)
+class CalibrationModel:
+    """Marker positions of one frame as a function of the pose, the length scales and the marker offsets.
+
+    Parameters
+    ----------
+    skeleton : Skeleton
+        The template (nominal) skeleton; scales multiply its offsets.
+    marker_set : MarkerSet
+        Which joint each marker rides on (its offsets are the nominal placements, not used here).
+
+    Attributes
+    ----------
+    length_joints : ndarray (S,) int
+        The joint whose offset each scale factor multiplies.
+    markers, frame_jacobian, joints : casadi.Function
+        See the module docstring.
+    """
+
+    skeleton: Skeleton
+    marker_set: MarkerSet
+    length_joints: np.ndarray = field(init=False)
+    markers: ca.Function = field(init=False, repr=False)
+    frame_jacobian: ca.Function = field(init=False, repr=False)
+    joints: ca.Function = field(init=False, repr=False)
+
+    def __post_init__(self) -> None:
+        sk = self.skeleton
+        if self.marker_set.skeleton is not sk:
+            object.__setattr__(self, "marker_set", self.marker_set.on_skeleton(sk))
+        lengths = np.linalg.norm(sk.offsets, axis=1)
+        lj = np.array([j for j in range(sk.n_joints) if sk.parents[j] >= 0 and lengths[j] > _EPS_LEN],
+                      dtype=np.int64)
+        lj.flags.writeable = False
+        object.__setattr__(self, "length_joints", lj)
+        q = ca.SX.sym("q", sk.n_dofs)
+        scale = ca.SX.sym("scale", len(lj))
+        offset = ca.SX.sym("offset", 3, self.marker_set.n_markers)
+        joint_offsets = self.joint_offsets_sx(scale)
+        positions = marker_positions_sx(self.marker_set, q, joint_offsets, offset)
+        z = ca.vertcat(q, scale, ca.vec(offset))
+        jacobian = ca.jacobian(ca.vec(positions), z)  # rows marker-major: 3m + c
+        origins = forward_kinematics_sx(sk, q, joint_offsets)[1]  # (rotations, origins, …)
+        set_ = object.__setattr__
+        set_(self, "markers", ca.Function("markers", [q, scale, offset], [positions],
+                                          ["q", "scale", "offset"], ["positions"]))
+        set_(self, "frame_jacobian", ca.Function("frame_jacobian", [q, scale, offset], [positions, jacobian],
+                                                 ["q", "scale", "offset"], ["positions", "jacobian"]))
+        set_(self, "joints", ca.Function("joints", [q, scale], [ca.horzcat(*origins)], ["q", "scale"],
+                                         ["origins"]))
+
+    def joint_offsets_sx(self, scale: ca.SX) -> ca.SX:
+        """``(3, J)`` joint offsets as SX: template offsets, the scaled ones times their factor."""
+        sk = self.skeleton
+        index = {int(j): k for k, j in enumerate(self.length_joints)}
+        cols = []
+        for j in range(sk.n_joints):
+            off = ca.SX(ca.DM(sk.offsets[j]))
+            cols.append(scale[index[j]] * off if j in index else off)
+        return ca.horzcat(*cols)
+
+    # --- sizes and linear maps ---------------------------------------------------------------------
+    @property
+    def n_scales(self) -> int:
+        return int(self.length_joints.size)
+
+    @property
+    def n_shape(self) -> int:
+        """Number of shape parameters ``P = S + 3M``."""
+        return self.n_scales + 3 * self.marker_set.n_markers
+
+    @property
+    def length_names(self) -> tuple[str, ...]:
+        """Name of each length parameter: the joint at the distal end of the segment."""
+        return tuple(self.skeleton.joint_names[j] for j in self.length_joints)
+
+    def nominal_lengths(self) -> np.ndarray:
+        """``(S,)`` metres: the template's segment lengths."""
+        return np.linalg.norm(self.skeleton.offsets[self.length_joints], axis=1)
+
+    def joint_scales(self, scale: np.ndarray) -> np.ndarray:
+        """Per-joint offset factors ``(J,)`` from the scale vector ``(S,)`` (1 for roots and fixed joints)."""
+        f = np.ones(self.skeleton.n_joints)
+        f[self.length_joints] = np.asarray(scale, dtype=float)
+        return f
+
+    def scaled_skeleton(self, scale: np.ndarray, *, name: str | None = None) -> Skeleton:
+        """The template with each length parameter applied (directions kept)."""
+        sk = self.skeleton
+        return sk.with_offsets(sk.offsets * self.joint_scales(scale)[:, None], name=name)
+
+    def body_scale_matrix(self) -> np.ndarray:
+        """``B (J, S)``: body scale of joint frame j = ``B[j] @ scale``.
+
+        A body's scale is the mean scale of the segments that leave it (its children's offsets); a body
+        without scaled children (a hand, a head, a toe) takes the scale of the segment that reaches it,
+        and failing that of its nearest scaled ancestor. Every row sums to 1.
+        """
+        sk = self.skeleton
+        index = {int(j): k for k, j in enumerate(self.length_joints)}
+        B = np.zeros((sk.n_joints, self.n_scales))
+        for j in range(sk.n_joints):
+            kids = [c for c in sk.children(j) if c in index]
+            if kids:
+                for c in kids:
+                    B[j, index[c]] += 1.0 / len(kids)
+                continue
+            a = j
+            while a >= 0 and a not in index:
+                a = int(sk.parents[a])
+            if a >= 0:
+                B[j, index[a]] = 1.0
+        if self.n_scales:
+            empty = B.sum(axis=1) == 0
+            B[empty] = 1.0 / self.n_scales  # a root without scaled children: the mean scale
+        return B
+
+    def symmetric_pairs(self) -> list[tuple[int, int]]:
+        """Pairs of scale indices ``(left, right)`` of mirrored segments (by joint name)."""
+        names = self.length_names
+        out = []
+        for i, nm in enumerate(names):
+            other = mirror_joint_name(nm)
+            if other is not None and other in names:
+                k = names.index(other)
+                if i < k:
+                    out.append((i, k))
+        return out
+
+    def chain_pairs(self, *, min_cos: float = 0.95) -> list[tuple[int, int]]:
+        """Pairs of scale indices ``(segment, next segment)`` that continue each other in a chain.
+
+        Segment ``j`` (the offset of joint ``j``) and the segment of its parent ``p`` form a pair when
+        both are scaled and their template offsets point the same way (cosine above ``min_cos`` after
+        expressing ``j``'s offset in ``p``'s parent frame at rest): a spine of several pieces, an upper arm
+        after a clavicle, a forearm split at a pronation joint. Where the markers do not tell such
+        pieces apart (a joint that slides along its own axis, a segment without markers), a prior tying
+        their scales picks proportional scaling.
+        """
+        sk = self.skeleton
+        index = {int(j): k for k, j in enumerate(self.length_joints)}
+        out = []
+        for j, k in index.items():
+            p = int(sk.parents[j])
+            if p not in index:
+                continue
+            a = sk.rest_rotations[p] @ sk.offsets[j]  # child offset in p's parent frame (rest pose)
+            b = sk.offsets[p]
+            c = float(a @ b) / (np.linalg.norm(a) * np.linalg.norm(b))
+            if c > min_cos:
+                out.append((k, index[p]))
+        return out
+
+    def coupled_dofs(self, *, min_cos: float = 0.975) -> list[tuple[int, int, float]]:
+        """DOF pairs ``(i, k, sign)`` of consecutive, nearly redundant ball joints (a multi-piece spine).
+
+        Joint ``j`` and its parent ``p`` qualify when both have at least two rotation DOFs, ``p`` is not
+        a root, and ``j``'s offset continues ``p``'s (cosine above ``min_cos``); their DOFs whose world
+        axes at rest are parallel (``sign`` +1) or antiparallel (−1) are paired. A prior on
+        ``q_i − sign·q_k`` lets a chain such as spine_lower/mid/upper, neck, head bend as a whole while
+        refusing zig-zags that the few markers on it cannot rule out.
+        """
+        sk = self.skeleton
+        T = rest_transforms(sk)
+        out = []
+        for j in range(sk.n_joints):
+            p = int(sk.parents[j])
+            if p < 0 or sk.parents[p] < 0:
+                continue
+            rj = [i for i in range(*sk.dof_slice(j).indices(sk.n_dofs)) if sk.dof_is_rotation[i]]
+            rp = [i for i in range(*sk.dof_slice(p).indices(sk.n_dofs)) if sk.dof_is_rotation[i]]
+            if len(rj) < 2 or len(rp) < 2:
+                continue
+            a = sk.rest_rotations[p] @ sk.offsets[j]
+            b = sk.offsets[p]
+            na, nb = np.linalg.norm(a), np.linalg.norm(b)
+            if na < 1e-9 or nb < 1e-9 or float(a @ b) / (na * nb) < min_cos:
+                continue
+            for i in rj:
+                wi = T[j, :3, :3] @ sk.dof_axis[i]
+                for k in rp:
+                    c = float(wi @ (T[p, :3, :3] @ sk.dof_axis[k]))
+                    if abs(c) > min_cos:
+                        out.append((i, k, 1.0 if c > 0 else -1.0))
+        return out
+
+    def marker_positions(self, q: np.ndarray, scale: np.ndarray, offsets: np.ndarray) -> np.ndarray:
+        """Numeric evaluation: ``q (F, D)``, ``scale (S,)``, ``offsets (M, 3)`` -> ``(F, M, 3)`` metres."""
+        q = np.atleast_2d(np.asarray(q, float))
+        F = q.shape[0]
+        out = self.markers.map(F)(q.T, np.repeat(np.asarray(scale, float)[:, None], F, 1),
+                                  np.tile(np.asarray(offsets, float).T, (1, F)))
+        return np.asarray(out).reshape(3, F, -1).transpose(1, 2, 0)
+
+    def jacobians(self, q: np.ndarray, scale: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """``positions (F, M, 3)`` and ``jacobian (F, 3M, D + S + 3M)`` (rows marker-major)."""
+        q = np.atleast_2d(np.asarray(q, float))
+        F = q.shape[0]
+        f, rows, cols = self._mapped_jacobian(F)
+        x, J = f(q.T, np.repeat(np.asarray(scale, float)[:, None], F, 1),
+                 np.tile(np.asarray(offsets, float).T, (1, F)))
+        x = np.asarray(x).reshape(3, F, -1).transpose(1, 2, 0)
+        # Scatter the nonzeros through the fixed sparsity: a dense DM -> numpy copy is ~8x slower.
+        n = self.skeleton.n_dofs + self.n_shape
+        dense = np.zeros((3 * self.marker_set.n_markers, F * n))
+        dense[rows, cols] = np.asarray(J.nonzeros())
+        return x, np.ascontiguousarray(dense.reshape(-1, F, n).transpose(1, 0, 2))
+
+    def _mapped_jacobian(self, frames: int):
+        cache = self.__dict__.setdefault("_jacobian_cache", {})
+        if frames not in cache:
+            f = self.frame_jacobian.map(frames)
+            rows, cols = f.sparsity_out(1).get_triplet()
+            cache[frames] = (f, np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64))
+        return cache[frames]
+
+
+# --- the joint problem ---------------------------------------------------------------------------
+_BLAS_SET_LOCAL = None
+
+
+@contextlib.contextmanager
+def single_threaded_blas() -> Iterator[None]:
+    """Run the block with numpy's OpenBLAS on one thread (this thread only), where that is possible.
+
+    The normal equations are many small products (51 × 123 by 123 × 146 per frame); OpenBLAS threads
+    them, and on a loaded two-core machine that made an iteration 4–8× slower (measured 0.29 s vs
+    0.066 s for one frame batch at K = 60). Uses ``openblas_set_num_threads_local`` of the OpenBLAS
+    bundled with numpy; a no-op if it is not found.
+    """
+    global _BLAS_SET_LOCAL
+    if _BLAS_SET_LOCAL is None:
+        _BLAS_SET_LOCAL = False
+        here = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
+        for path in sorted(glob.glob(os.path.join(here, "libscipy_openblas*.so*"))) + sorted(
+                glob.glob(os.path.join(here, "libopenblas*.so*"))):
+            try:
+                fn = ctypes.CDLL(path).openblas_set_num_threads_local
+            except (OSError, AttributeError):
+                continue
+            fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_int]
+            _BLAS_SET_LOCAL = fn
+            break
+    if not _BLAS_SET_LOCAL:
+        yield
+        return
+    old = _BLAS_SET_LOCAL(1)
+    try:
+        yield
+    finally:
+        _BLAS_SET_LOCAL(max(0, old))
+
+
+class JointProblem(NamedTuple):
+    """Data and priors of the joint calibration problem (all metres / radians).
+
+    y : (K, M, 3) marker samples, zeros at gaps
+    w : (K, M) weights (0 at gaps)
+    noise : σ of the data term
+    prior_A, prior_b : (R, P), (R,) the priors as the linear residual ``A θ − b`` (already divided by σ)
+    pose_prior : (D, D) Λ of the pose prior ``½ Σₖ qₖᵀ Λ qₖ`` (symmetric positive semi-definite)
+    q_lower, q_upper : (D,) joint limits; theta_lower, theta_upper : (P,) bounds of θ
+    posture : PostureTerms or None: the reference-posture prior (:mod:`retarget.calibration.posture`)
+        on the frames where the subject held a stated posture
+    """
+
+    y: np.ndarray
+    w: np.ndarray
+    noise: float
+    prior_A: np.ndarray
+    prior_b: np.ndarray
+    pose_prior: np.ndarray
+    q_lower: np.ndarray
+    q_upper: np.ndarray
+    theta_lower: np.ndarray
+    theta_upper: np.ndarray
+    posture: PostureTerms | None = None
+
+
+def _posture_terms(model: CalibrationModel, pb: JointProblem, q: np.ndarray):
+    """Cost, gradient ``(K, D)`` and Hessian ``(K, D, D)`` of the posture prior (zeros without one)."""
+    if pb.posture is None:
+        return 0.0, 0.0, 0.0
+    return posture_cost(model.skeleton, pb.posture, q)
+
+
+class JointSolution(NamedTuple):
+    q: np.ndarray  # (K, D)
+    theta: np.ndarray  # (P,) = scale (S), offsets (3M, marker-major)
+    cost: float
+    iterations: int
+    converged: bool
+    status: str
+    seconds: float
+
+
+def _cost(model: CalibrationModel, pb: JointProblem, q: np.ndarray, theta: np.ndarray) -> float:
+    S, M = model.n_scales, model.marker_set.n_markers
+    x = model.marker_positions(q, theta[:S], theta[S:].reshape(M, 3))
+    data = np.einsum("km,kmc->", pb.w, (x - pb.y) ** 2) / pb.noise ** 2
+    prior = np.sum((pb.prior_A @ theta - pb.prior_b) ** 2)
+    return 0.5 * (data + prior + np.einsum("ka,ab,kb->", q, pb.pose_prior, q)) + _posture_terms(model, pb, q)[0]
+
+
+def _normal_equations(model: CalibrationModel, pb: JointProblem, q: np.ndarray, theta: np.ndarray):
+    """Gauss–Newton blocks: H_qq (K, D, D), H_qθ (K, D, P), H_θθ (P, P), g_q (K, D), g_θ (P,)."""
+    S, M = model.n_scales, model.marker_set.n_markers
+    D = model.skeleton.n_dofs
+    x, J = model.jacobians(q, theta[:S], theta[S:].reshape(M, 3))
+    sw = np.sqrt(np.repeat(pb.w, 3, axis=1)) / pb.noise  # (K, 3M)
+    r = (x - pb.y).reshape(q.shape[0], -1) * sw
+    J *= sw[..., None]
+    Jq, Jt = np.ascontiguousarray(J[..., :D]), np.ascontiguousarray(J[..., D:])
+    JqT = Jq.transpose(0, 2, 1)
+    _, g_posture, h_posture = _posture_terms(model, pb, q)
+    H_qq = JqT @ Jq + pb.pose_prior[None] + h_posture  # batched BLAS; einsum with these shapes is ~10x slower
+    H_qt = JqT @ Jt
+    Jt2 = Jt.reshape(-1, Jt.shape[-1])
+    H_tt = Jt2.T @ Jt2 + pb.prior_A.T @ pb.prior_A
+    g_q = (JqT @ r[..., None])[..., 0] + q @ pb.pose_prior + g_posture
+    g_t = Jt2.T @ r.ravel() + pb.prior_A.T @ (pb.prior_A @ theta - pb.prior_b)
+    return H_qq, H_qt, H_tt, g_q, g_t
+
+
+def _free_mask(v: np.ndarray, g: np.ndarray, lo: np.ndarray, hi: np.ndarray) -> np.ndarray:
+    """False where a variable sits on a bound and the gradient pushes it outwards (the active set)."""
+    tol = 1e-10
+    return ~(((v <= lo + tol) & (g > 0)) | ((v >= hi - tol) & (g < 0)))
+
+
+def _reduced_step(blocks, lam: float, fq: np.ndarray, ft: np.ndarray, dq_fix: np.ndarray, dt_fix: np.ndarray):
+    """The damped Gauss–Newton step over the free variables, the others moving by the given amounts.
+
+    Solves ``(H + λ D)_FF Δ_F = −(g + H Δ_fix)_F`` with the poses eliminated frame by frame (Schur
+    complement); ``D`` is ``diag H`` floored at 10⁻⁶ of its mean so flat directions are damped too.
+    """
+    H_qq, H_qt, H_tt, g_q, g_t = blocks
+    D = fq.shape[1]
+    P = ft.size
+    # gradient plus the coupling to the prescribed (fixed) moves
+    gq = g_q + (H_qq @ dq_fix[..., None])[..., 0] + H_qt @ dt_fix
+    gt = g_t + np.einsum("kdp,kd->p", H_qt, dq_fix) + H_tt @ dt_fix
+    dqq = np.einsum("kaa->ka", H_qq)
+    dtt = np.diag(H_tt)
+    floor = 1e-6 * max(float(np.mean(dqq)), float(np.mean(dtt)), 1e-12)
+    A = H_qq + (lam * np.maximum(dqq, floor))[..., None] * np.eye(D)
+    A = A * (fq[:, :, None] & fq[:, None, :]) + np.eye(D) * ~fq[:, :, None]
+    C = H_qt * fq[:, :, None] * ft[None, None, :]
+    gq = gq * fq
+    Stt = H_tt + np.diag(lam * np.maximum(dtt, floor))
+    Stt = Stt * np.outer(ft, ft) + np.diag(~ft)
+    gt = gt * ft
+    AinvC = np.linalg.solve(A, C)  # (K, D, P)
+    Ainvg = np.linalg.solve(A, gq[..., None])[..., 0]  # (K, D)
+    C2 = C.reshape(-1, P)
+    Sch = Stt - C2.T @ AinvC.reshape(-1, P)
+    rhs = gt - C2.T @ Ainvg.ravel()
+    dt = -np.linalg.solve(0.5 * (Sch + Sch.T), rhs) * ft
+    dq = -(Ainvg + AinvC @ dt) * fq
+    return np.where(fq, dq, dq_fix), np.where(ft, dt, dt_fix)
+
+
+def _quadratic_decrease(blocks, dq: np.ndarray, dt: np.ndarray) -> float:
+    """``−(gᵀd + ½ dᵀHd)``: the decrease the Gauss–Newton model predicts for the step ``d``."""
+    H_qq, H_qt, H_tt, g_q, g_t = blocks
+    gd = float(np.sum(g_q * dq) + g_t @ dt)
+    dHd = float(np.einsum("ka,kab,kb->", dq, H_qq, dq) + 2 * np.einsum("ka,kap,p->", dq, H_qt, dt) + dt @ H_tt @ dt)
+    return -(gd + 0.5 * dHd)
+
+
+def solve_joint(model: CalibrationModel, pb: JointProblem, q0: np.ndarray, theta0: np.ndarray, *,
+                max_iter: int = 100, tol: float = 1e-9) -> JointSolution:
+    """Bounded Levenberg–Marquardt with the poses eliminated by a Schur complement.
+
+    Each iteration solves the damped Gauss–Newton system over the free variables, eliminating each
+    frame's pose block: ``S = H_θθ − Σₖ H_θqₖ H_qqₖ⁻¹ H_qθₖ``. Variables on a bound that the gradient
+    pushes outwards are fixed; a variable the step would carry across a bound is moved onto it and fixed,
+    and the step is solved again (up to three passes), so the step stays a model minimiser instead of
+    being clipped afterwards. The damping follows Nielsen's rule on the gain ratio (actual over
+    predicted decrease). Stops when the relative decrease falls below ``tol`` twice in a row.
+    """
+    with single_threaded_blas():
+        return _solve_joint(model, pb, q0, theta0, max_iter, tol)
+
+
+def _solve_joint(model, pb, q0, theta0, max_iter, tol) -> JointSolution:
+    t0 = time.perf_counter()
+    lo_q, hi_q = pb.q_lower, pb.q_upper
+    lo_t, hi_t = pb.theta_lower, pb.theta_upper
+    q = np.clip(q0, lo_q, hi_q)
+    theta = np.clip(theta0, lo_t, hi_t)
+    cost = _cost(model, pb, q, theta)
+    lam, nu = 1e-3, 2.0
+    status, converged, it, small = "maximum iterations", False, 0, 0
+    blocks = None
+    for it in range(1, max_iter + 1):  # noqa: B007 - the count is reported after the loop
+        if blocks is None:
+            blocks = _normal_equations(model, pb, q, theta)
+        g_q, g_t = blocks[3], blocks[4]
+        fq = _free_mask(q, g_q, lo_q, hi_q)  # (K, D)
+        ft = _free_mask(theta, g_t, lo_t, hi_t)
+        dq_fix, dt_fix = np.zeros_like(q), np.zeros_like(theta)
+        for _pass in range(3):
+            dq, dt = _reduced_step(blocks, lam, fq, ft, dq_fix, dt_fix)
+            cq = fq & ((q + dq < lo_q) | (q + dq > hi_q))
+            ct = ft & ((theta + dt < lo_t) | (theta + dt > hi_t))
+            if not (cq.any() or ct.any()):
+                break
+            dq_fix = np.where(cq, np.clip(q + dq, lo_q, hi_q) - q, dq_fix)
+            dt_fix = np.where(ct, np.clip(theta + dt, lo_t, hi_t) - theta, dt_fix)
+            fq, ft = fq & ~cq, ft & ~ct
+        q_new = np.clip(q + dq, lo_q, hi_q)
+        t_new = np.clip(theta + dt, lo_t, hi_t)
+        predicted = _quadratic_decrease(blocks, q_new - q, t_new - theta)
+        c_new = _cost(model, pb, q_new, t_new)
+        rho = (cost - c_new) / predicted if predicted > 0 else -1.0
+        if c_new < cost:
+            rel = (cost - c_new) / max(cost, 1e-300)
+            q, theta, cost = q_new, t_new, c_new
+            lam = max(lam * max(1.0 / 3.0, 1.0 - (2.0 * min(rho, 1.0) - 1.0) ** 3), 1e-12)
+            nu = 2.0
+            blocks = None
+            if rel < tol:
+                small += 1
+                if small >= 2 or rel < 1e-3 * tol:
+                    status, converged = "converged", True
+                    break
+            else:
+                small = 0
+        else:
+            lam *= nu
+            nu *= 2.0
+            if lam > 1e10:
+                status, converged = "no further decrease", True
+                break
+    return JointSolution(q, theta, float(cost), it, converged, status, time.perf_counter() - t0)
+
+
+def solve_joint_ipopt(model: CalibrationModel, pb: JointProblem, q0: np.ndarray, theta0: np.ndarray, *,
+                      max_iter: int = 300) -> JointSolution:
+    """The same problem through ``casadi.nlpsol('ipopt')`` with the exact Hessian (slow to build)."""
+    t0 = time.perf_counter()
+    K, D = q0.shape
+    S, M = model.n_scales, model.marker_set.n_markers
+    P = S + 3 * M
+    Q = ca.SX.sym("q", D, K)
+    theta = ca.SX.sym("theta", P)
+    s, offsets = theta[:S], ca.reshape(theta[S:], 3, M)
+    X = model.markers.map(K)(Q, ca.repmat(s, 1, K), ca.repmat(offsets, 1, K))  # (3, M K)
+    E = X - ca.DM(pb.y.reshape(K * M, 3).T)
+    data = 0.5 * ca.dot(ca.sum1(E * E).T, ca.DM(pb.w.ravel())) / pb.noise ** 2
+    pr = ca.mtimes(ca.DM(pb.prior_A), theta) - ca.DM(pb.prior_b)
+    f = data + 0.5 * ca.sumsqr(pr) + 0.5 * ca.sum2(ca.sum1(Q * ca.mtimes(ca.DM(pb.pose_prior), Q)))
+    if pb.posture is not None:
+        f += posture_cost_sx(model.skeleton, pb.posture, Q)
+    solver = ca.nlpsol("calibration_ipopt", "ipopt", {"x": ca.vertcat(ca.vec(Q), theta), "f": f}, {
+        "ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": int(max_iter),
+        "ipopt.tol": 1e-10, "ipopt.bound_push": 1e-8, "ipopt.bound_frac": 1e-8})
+    big = 1e20
+    lbx = np.concatenate([np.tile(np.where(np.isfinite(pb.q_lower), pb.q_lower, -big), K), pb.theta_lower])
+    ubx = np.concatenate([np.tile(np.where(np.isfinite(pb.q_upper), pb.q_upper, big), K), pb.theta_upper])
+    x0 = np.concatenate([np.clip(q0, pb.q_lower, pb.q_upper).ravel(), theta0])
+    sol = solver(x0=x0, lbx=lbx, ubx=ubx)
+    st = solver.stats()
+    xs = np.asarray(sol["x"]).ravel()
+    return JointSolution(xs[:K * D].reshape(K, D), xs[K * D:], float(sol["f"]), int(st.get("iter_count", -1)),
+                         bool(st.get("success", False)), str(st.get("return_status", "")),
+                         time.perf_counter() - t0)
+
+
+# --- what the data determine ---------------------------------------------------------------------
+def shape_information(model: CalibrationModel, y: np.ndarray, w: np.ndarray, q: np.ndarray,
+                      theta: np.ndarray, *, eps: float = 1e-9, posture: np.ndarray | None = None) -> np.ndarray:
+    """Gauss–Newton information ``(P, P)`` of the *data* term about θ, the poses profiled out.
+
+    ``y (K, M, 3)``, ``w (K, M)`` as in :class:`JointProblem`; residuals in metres (no σ), so
+    ``σ² · inv(information)`` is the covariance of θ for marker noise σ. ``eps`` regularises DOFs no
+    marker sees (they do not couple to θ). ``posture (K, D, D)``, the posture prior's Hessian in the
+    same units (times σ²), adds what a stated reference posture tells about the poses (it pins the poses' gauge freedoms,
+    and with them the offsets that only those freedoms left open).
+    """
+    S, M = model.n_scales, model.marker_set.n_markers
+    D = model.skeleton.n_dofs
+    _, J = model.jacobians(q, theta[:S], theta[S:].reshape(M, 3))
+    J *= np.sqrt(np.repeat(w, 3, axis=1))[..., None]
+    with single_threaded_blas():
+        return _schur_information(J, D, eps, posture)
+
+
+def _schur_information(J: np.ndarray, D: int, eps: float, posture: np.ndarray | None = None) -> np.ndarray:
+    Jq, Jt = np.ascontiguousarray(J[..., :D]), np.ascontiguousarray(J[..., D:])
+    JqT = Jq.transpose(0, 2, 1)
+    H_qq = JqT @ Jq + eps * np.eye(D)
+    if posture is not None:
+        H_qq += posture
+    H_qt = JqT @ Jt
+    P = Jt.shape[-1]
+    Jt2 = Jt.reshape(-1, P)
+    info = Jt2.T @ Jt2 - H_qt.reshape(-1, P).T @ np.linalg.solve(H_qq, H_qt).reshape(-1, P)
+    return 0.5 * (info + info.T)
+
+
+def parameter_sd(information: np.ndarray, sigma: float) -> np.ndarray:
+    """Marginal standard deviations ``(P,)`` from an information matrix (``inf`` along null directions)."""
+    lam, V = np.linalg.eigh(information)
+    top = float(lam.max(initial=0.0))
+    floor = max(top, 1e-300) * 1e-12
+    inv_lam = np.where(lam > floor, 1.0 / np.maximum(lam, floor), 1.0 / floor)
+    var = (V ** 2) @ inv_lam
+    sd = sigma * np.sqrt(np.clip(var, 0.0, None))
+    # a direction the data do not see at all (eigenvalue under the floor) makes its parameters undetermined
+    null = (V[:, lam <= floor] ** 2).sum(axis=1) > 1e-3
+    sd[null] = np.inf
+    return sd

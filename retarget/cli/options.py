@@ -1,0 +1,101 @@
+"""Argument types and options shared by the commands: input units and up axis, sizes, numbers.
+
+Every command that reads a capture or a motion takes the same ``--up`` and ``--units``
+(:func:`add_input_options`); values are checked when parsed, so a bad one exits with status 2 and a
+message naming the option.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+from pathlib import Path
+
+from mocap.errors import SpecificationError
+
+__all__ = ["INPUT_OPTIONS", "add_input_options", "input_options", "nonneg_float", "nonneg_int",
+           "positive_float", "size_argument", "units_argument"]
+
+#: Which reader options apply to which file type.
+INPUT_OPTIONS = {".c3d": ("up", "units"), ".trc": ("up", "units"), ".bvh": ("up", "units"),
+                 ".mot": (), ".sto": (), ".gltf": (), ".glb": (), ".json": ()}
+
+
+def units_argument(text: str) -> str | float:
+    """``--units``: a unit name (mm, cm, m, in, …) or metres per unit (0.05644)."""
+    try:
+        value = float(text)
+    except ValueError:
+        return text
+    if not (math.isfinite(value) and value > 0):
+        raise argparse.ArgumentTypeError(f"metres per unit must be a positive number, got {text!r}")
+    return value
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v > 0):
+        raise argparse.ArgumentTypeError(f"must be a positive number, got {text}")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    """A finite number ≥ 0."""
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not (math.isfinite(v) and v >= 0):
+        raise argparse.ArgumentTypeError(f"must be a number >= 0, got {text}")
+    return v
+
+
+def nonneg_int(text: str) -> int:
+    """A whole number ≥ 0."""
+    try:
+        v = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {text}")
+    return v
+
+
+def size_argument(text: str) -> tuple[int, int]:
+    """``--size WIDTHxHEIGHT``, both even and at least 16."""
+    # imported on use: the pipeline pulls in CasADi and OpenGL, which ``--help`` must not wait for
+    from retarget.pipeline.resolve import parse_size
+
+    try:
+        return parse_size(text)
+    except SpecificationError as exc:
+        raise argparse.ArgumentTypeError(str(exc)) from None
+
+
+def add_input_options(parser: argparse.ArgumentParser, *, prefix: str = "", what: str = "the input file") -> None:
+    """``--{prefix}up`` and ``--{prefix}units`` for a file the command reads."""
+    parser.add_argument(f"--{prefix}up", choices=("Y", "Z", "auto"),
+                        help=f"{what}'s up axis (default: C3D Z, TRC Y, BVH Y; auto guesses from the figure)")
+    parser.add_argument(f"--{prefix}units", type=units_argument, metavar="UNITS",
+                        help=f"{what}'s units: a name (mm, cm, m, in) or metres per unit (0.05644); "
+                             "default: the file's own, BVH guessed")
+
+
+def input_options(path: str | Path, up: str | None, units: str | float | None) -> dict:
+    """Reader options for ``path`` from the ``--up``/``--units`` values (an error if they do not apply)."""
+    ext = Path(path).suffix.lower()
+    allowed = INPUT_OPTIONS.get(ext, ())
+    opts: dict = {}
+    for key, value in (("up", up), ("units", units)):
+        if value is None:
+            continue
+        if key not in allowed:
+            raise SpecificationError(f"--{key} does not apply to {ext or 'this'} files")
+        opts[key] = value
+    if ext == ".bvh" and opts.get("up") == "auto":
+        raise SpecificationError("--up auto is for marker files; a BVH is Y up unless told --up Z")
+    return opts

@@ -1,7 +1,0 @@
-"""Per-frame status codes of the marker IK, shared by its back ends."""
-
-__all__ = ["STATUS_NAMES", "CONVERGED", "MAX_ITERATIONS", "STALLED", "TOO_FEW_MARKERS", "FAILED"]
-
-#: Per-frame status codes, in the order of their integer values.
-STATUS_NAMES = ("converged", "max_iterations", "stalled", "too_few_markers", "failed")
-CONVERGED, MAX_ITERATIONS, STALLED, TOO_FEW_MARKERS, FAILED = range(5)

@@ -1,0 +1,303 @@
+"""The errors a span between two keys leaves: measured points, batched FK from channels, span evaluators.
+
+A span ``i → j`` between two keys is *feasible* when every frame ``i < k < j`` is reconstructed within
+the tolerance at every measured point (every joint origin, and a tip beyond each rotating leaf). The
+evaluators here compute those errors for many (start, end, frame) triples at once, for whole poses
+(:class:`PoseSpanErrors`) or one joint's channels under per-joint budgets (:class:`JointSpanErrors`).
+"""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from mocap.channels import (
+    Channels,
+    channel_layout,
+    channel_rates,
+    channels_from_q,
+    dof_rates,
+)
+from mocap.interpolation import fit_span_tangents, interpolate_channels
+from mocap.keyframes import Keyframes
+from mocap.kinematics import attached_point_positions, forward_kinematics
+from mocap.motion import Motion
+from mocap.quaternions import matrix_from_quaternion, quaternion_multiply
+from mocap.skeleton import Skeleton
+
+__all__ = ["JointSpanErrors", "PoseSpanErrors", "SpanErrors", "keyframe_errors", "measurement_points",
+           "point_positions", "span_rates"]
+
+# Triples (start, end, frame) evaluated per batch, per 24 joints (bounds the temporary arrays).
+_BATCH = 8192
+
+
+# --- measured points -----------------------------------------------------------------------------
+def measurement_points(skeleton: Skeleton, *, tips: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """The points whose error is bounded: ``(joints (P,), offsets (P, 3))`` in the joint frames, metres.
+
+    Every joint origin, then (``tips=True``) for each leaf joint with a rotation DOF a tip at the end of
+    its incoming bone continued one bone length (``R_restᵀ · offset``), skipped for bones shorter than
+    1 mm. Joint origins come first, in joint order.
+    """
+    J = skeleton.n_joints
+    joints = list(range(J))
+    offsets = [np.zeros(3)] * J
+    if tips:
+        has_child = np.zeros(J, dtype=bool)
+        has_child[skeleton.parents[skeleton.parents >= 0]] = True
+        for j in range(J):
+            rotates = any(d.kind == "rotation" for d in skeleton.joint_dofs[j])
+            bone = skeleton.offsets[j]
+            if not has_child[j] and rotates and skeleton.parents[j] >= 0 and np.linalg.norm(bone) > 1e-3:
+                joints.append(j)
+                offsets.append(skeleton.rest_rotations[j].T @ bone)
+    return np.array(joints, dtype=np.int64), np.array(offsets, dtype=float).reshape(-1, 3)
+
+
+def point_positions(skeleton: Skeleton, q: np.ndarray, points: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """World positions ``(F, P, 3)`` metres of ``points`` for poses ``q (F, D)`` (reference FK)."""
+    T = forward_kinematics(skeleton, np.atleast_2d(q))
+    return attached_point_positions(T, points[0], points[1])
+
+
+def keyframe_errors(motion: Motion, keys: Keyframes, *, tips: bool = True) -> np.ndarray:
+    """Position error ``(F, P)`` metres of the reconstruction from ``keys`` against ``motion``.
+
+    Independent of the search: ``keys.reconstruct()`` then forward kinematics.
+    """
+    pts = measurement_points(motion.skeleton, tips=tips)
+    ref = point_positions(motion.skeleton, motion.q, pts)
+    rec = point_positions(motion.skeleton, keys.reconstruct(), pts)
+    return np.linalg.norm(rec - ref, axis=-1)
+
+
+# --- batched forward kinematics from channels ------------------------------------------------------
+class _ChannelKinematics:
+    """Point positions from interpolated channels, for batches of poses (the search's inner loop)."""
+
+    def __init__(self, skeleton: Skeleton, points: tuple[np.ndarray, np.ndarray]):
+        self.skeleton = skeleton
+        self.layout = lay = channel_layout(skeleton)
+        J = skeleton.n_joints
+        self.R_rest = np.array(skeleton.rest_rotations)
+        self.offsets = np.array(skeleton.offsets)
+        depth = np.zeros(J, dtype=np.int64)
+        for j in range(J):
+            depth[j] = 0 if skeleton.parents[j] < 0 else depth[skeleton.parents[j]] + 1
+        self.levels = [np.flatnonzero(depth == d) for d in range(int(depth.max()) + 1)]
+        self.level_parents = [skeleton.parents[js] for js in self.levels]
+        self.rot_groups = []  # rotation channels by their position within the joint
+        for m in range(int(lay.rot_order.max()) + 1 if lay.n_rot else 0):
+            chs = np.flatnonzero(lay.rot_order == m)
+            self.rot_groups.append((chs, lay.rot_joint[chs]))
+        A = np.zeros((lay.n_trans, J, 3))
+        for c in range(lay.n_trans):
+            A[c, lay.trans_joint[c]] = lay.trans_axis[c]
+        self.trans_map = A
+        self.point_joint, self.point_offset = points
+
+    def positions(self, ch: Channels) -> np.ndarray:
+        """``(B, P, 3)`` metres for channel values batched ``(B, …)``."""
+        lay = self.layout
+        B = ch.rot.shape[0]
+        R = np.broadcast_to(self.R_rest, (B,) + self.R_rest.shape).copy()
+        for chs, js in self.rot_groups:
+            R[:, js] = R[:, js] @ matrix_from_quaternion(ch.rot[:, chs])
+        t = np.broadcast_to(self.offsets, (B,) + self.offsets.shape).copy()
+        if lay.n_trans:
+            t += np.einsum("bc,cjx->bjx", ch.trans, self.trans_map)
+        Rw = np.empty_like(R)
+        tw = np.empty_like(t)
+        for js, ps in zip(self.levels, self.level_parents):
+            roots = ps < 0
+            if np.all(roots):
+                Rw[:, js] = R[:, js]
+                tw[:, js] = t[:, js]
+                continue
+            jr, pr = js[roots], js[~roots]
+            if jr.size:
+                Rw[:, jr] = R[:, jr]
+                tw[:, jr] = t[:, jr]
+            pp = ps[~roots]
+            Rp = Rw[:, pp]
+            Rw[:, pr] = Rp @ R[:, pr]
+            tw[:, pr] = np.einsum("bjxy,bjy->bjx", Rp, t[:, pr]) + tw[:, pp]
+        pj = self.point_joint
+        return np.einsum("bpxy,py->bpx", Rw[:, pj], self.point_offset) + tw[:, pj]
+
+
+def _subset(ch: Channels, rot: np.ndarray, trans: np.ndarray) -> Channels:
+    return Channels(ch.rot[:, rot], ch.trans[:, trans])
+
+
+# --- span evaluators --------------------------------------------------------------------------
+class SpanErrors(abc.ABC):
+    """Normalised error (error / budget; ≤ 1 is within bounds) of frames ``k`` inside spans ``i → j``.
+
+    Subclasses implement :meth:`_frame_errors` and may precompute per-edge data (cubic tangents) in
+    :meth:`edge_context`; the search code only calls :meth:`edge_errors` and :meth:`feasible_edges`.
+    """
+
+    rate: float
+    n_frames: int
+    batch: int = _BATCH
+    spans: _ChannelSpans
+
+    def edge_context(self, i: np.ndarray, j: np.ndarray):
+        """Per-edge data for spans ``i → j`` (the fitted cubic tangents), or None."""
+        return self.spans.edge_tangents(i, j)
+
+    @abc.abstractmethod
+    def _frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, tangents) -> np.ndarray:
+        """Error (m) of frame ``k`` inside span ``i → j`` interpolated with ``tangents``."""
+
+    def frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, ctx=None,
+                     edge: np.ndarray | None = None) -> np.ndarray:
+        out = np.empty(k.size)
+        for s in range(0, k.size, self.batch):
+            sl = slice(s, s + self.batch)
+            tg = None if ctx is None else (ctx[0].take(edge[sl]), ctx[1].take(edge[sl]))
+            out[sl] = self._frame_errors(i[sl], j[sl], k[sl], tg)
+        return out
+
+    def edge_errors(self, i, j, ctx=None) -> np.ndarray:
+        """Max normalised error over the interior of each span ``i[e] → j[e]`` (0 for ``j = i + 1``)."""
+        j = np.asarray(j, dtype=np.int64)
+        i = np.broadcast_to(np.asarray(i, dtype=np.int64), j.shape)
+        if ctx is None:
+            ctx = self.edge_context(i, j)
+        n_int = np.maximum(j - i - 1, 0)
+        out = np.zeros(j.size)
+        tot = int(n_int.sum())
+        if tot == 0:
+            return out
+        edge = np.repeat(np.arange(j.size), n_int)
+        start = np.cumsum(n_int) - n_int
+        k = i[edge] + 1 + (np.arange(tot) - start[edge])
+        e = self.frame_errors(i[edge], j[edge], k, ctx, edge)
+        np.maximum.at(out, edge, e)
+        return out
+
+    def screen_edges(self, i, j, *, probes=(0.5, 0.25, 0.75, 0.125, 0.375, 0.625, 0.875)) -> np.ndarray:
+        """Mask of the spans ``i[e] → j[e]`` not yet refuted at the probe fractions (a cheap first pass)."""
+        j = np.asarray(j, dtype=np.int64)
+        i = np.broadcast_to(np.asarray(i, dtype=np.int64), j.shape)
+        ctx = self.edge_context(i, j)
+        alive = np.ones(j.size, dtype=bool)
+        span = j - i
+        for p in probes:
+            idx = np.flatnonzero(alive & (span >= 2))
+            if idx.size == 0:
+                break
+            k = i[idx] + np.clip(np.rint(p * span[idx]).astype(np.int64), 1, span[idx] - 1)
+            e = self.frame_errors(i[idx], j[idx], k, ctx, idx)
+            alive[idx[e > 1.0]] = False
+        return alive
+
+    def feasible_edges(self, i, j) -> np.ndarray:
+        """Boolean mask of the feasible spans ``i[e] → j[e]``: screened at probes, then every frame."""
+        j = np.asarray(j, dtype=np.int64)
+        i = np.broadcast_to(np.asarray(i, dtype=np.int64), j.shape)
+        alive = self.screen_edges(i, j)
+        idx = np.flatnonzero(alive)
+        if idx.size:
+            alive[idx] = self.edge_errors(i[idx], j[idx]) <= 1.0
+        return alive
+
+
+class _ChannelSpans:
+    """Interpolated channels of frames ``k`` inside spans ``i → j`` of a dense motion."""
+
+    def __init__(self, ch: Channels, rates: Channels | None, rate: float, interpolation: str):
+        self.ch = ch
+        self.rates = rates
+        self.rate = rate
+        self.interpolation = interpolation
+
+    def edge_tangents(self, i: np.ndarray, j: np.ndarray) -> tuple[Channels, Channels] | None:
+        """Cubic tangents of spans ``i → j``, fitted exactly as :meth:`Keyframes.from_motion` fits them."""
+        if self.interpolation != "cubic":
+            return None
+        return fit_span_tangents(self.ch, self.rates, i, j, self.rate)
+
+    def __call__(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, tangents=None) -> Channels:
+        u = (k - i) / (j - i)
+        dt = (j - i) / self.rate
+        if self.interpolation == "slerp":
+            return interpolate_channels(self.ch.take(i), self.ch.take(j), u, dt, method="slerp")
+        if tangents is None:
+            tangents = self.edge_tangents(i, j)
+        return interpolate_channels(self.ch.take(i), self.ch.take(j), u, dt, method="cubic",
+                                    out_a=tangents[0], in_b=tangents[1])
+
+
+def span_rates(motion: Motion, ch_layout, interpolation: str) -> Channels | None:
+    if interpolation != "cubic":
+        return None
+    return channel_rates(ch_layout, motion.q, dof_rates(motion.skeleton, motion.q, motion.times))
+
+
+class PoseSpanErrors(SpanErrors):
+    """Every measured point, every joint interpolated between the same two keys."""
+
+    def __init__(self, motion: Motion, interpolation: str, tolerance: float,
+                 points: tuple[np.ndarray, np.ndarray]):
+        sk = motion.skeleton
+        self.rate = motion.rate
+        self.n_frames = motion.n_frames
+        self.tolerance = float(tolerance)
+        lay = channel_layout(sk)
+        self.kin = _ChannelKinematics(sk, points)
+        self.spans = _ChannelSpans(channels_from_q(lay, motion.q), span_rates(motion, lay, interpolation),
+                                   motion.rate, interpolation)
+        self.ref = point_positions(sk, motion.q, points)
+        self.batch = max(256, int(_BATCH * 24 / max(sk.n_joints, 1)))
+
+    def _frame_errors(self, i, j, k, tangents):
+        pos = self.kin.positions(self.spans(i, j, k, tangents))
+        err = np.sqrt(np.sum((pos - self.ref[k]) ** 2, axis=-1)).max(axis=-1)
+        return err / self.tolerance
+
+
+class JointSpanErrors(SpanErrors):
+    """One joint's channels: ``max(θ / δ, |Δt| / ε)`` with rotation error angle ``θ``, translation error ``Δt``."""
+
+    def __init__(self, motion: Motion, interpolation: str, joint: int, angle_budget: float,
+                 trans_budget: float, ch: Channels, rates: Channels | None):
+        lay = channel_layout(motion.skeleton)
+        self.rate = motion.rate
+        self.n_frames = motion.n_frames
+        self.rot = np.array(lay.joint_rot[joint], dtype=np.int64)
+        self.trans = np.flatnonzero(lay.trans_joint == joint)
+        self.trans_axis = lay.trans_axis[self.trans]
+        sub = _subset(ch, self.rot, self.trans)
+        self.spans = _ChannelSpans(sub, None if rates is None else _subset(rates, self.rot, self.trans),
+                                   motion.rate, interpolation)
+        self.true_ch = sub
+        self.true_quat = self._quat(sub)
+        self.angle_budget = float(angle_budget)
+        self.trans_budget = float(trans_budget)
+
+    def _quat(self, ch: Channels) -> np.ndarray | None:
+        """The joint's DOF rotation as a quaternion ``(B, 4)`` (None without rotation DOFs)."""
+        if self.rot.size == 0:
+            return None
+        quat = ch.rot[:, 0]
+        for m in range(1, self.rot.size):
+            quat = quaternion_multiply(quat, ch.rot[:, m])
+        return quat
+
+    def _frame_errors(self, i, j, k, tangents):
+        ch = self.spans(i, j, k, tangents)
+        err = np.zeros(k.size)
+        quat = self._quat(ch)
+        if quat is not None:
+            d = np.abs(np.sum(quat * self.true_quat[k], axis=-1)) / np.linalg.norm(quat, axis=-1)
+            err = np.maximum(err, 2.0 * np.arccos(np.clip(d, 0.0, 1.0)) / self.angle_budget)
+        if self.trans.size:
+            dt_vec = (ch.trans - self.true_ch.trans[k]) @ self.trans_axis
+            err = np.maximum(err, np.linalg.norm(dt_vec, axis=-1) / self.trans_budget)
+        return err
+

@@ -1,4 +1,0 @@
-"""Joint mapping files shipped with the package (TOML; see :mod:`retarget.mapping` for the format).
-
-``retarget transfer --map NAME`` finds ``NAME.toml`` here when ``NAME`` is not a path.
-"""

@@ -1,0 +1,345 @@
+"""The batch runner: many clips through the pipeline, resumable, one bad clip never stops the rest.
+
+Each clip gets its own folder under the output directory holding the outputs of every step and a
+``status.json`` written *last*, atomically. A clip counts as complete only when its ``status.json``
+says ``done`` with the same input hash and every output it lists exists, so a batch killed at any
+moment (even with SIGKILL) resumes where it was: finished clips are skipped, the rest are redone, and
+leftover temporary files (``.tmp-*``) are removed first.
+
+Execution: a local process pool by default, or an existing Dask distributed cluster
+(``scheduler="tcp://host:8786"``). Both run the same :func:`run_clip`, so their outputs are identical.
+"""
+
+from __future__ import annotations
+
+import csv
+import glob
+import hashlib
+import html
+import io
+import json
+import multiprocessing
+import os
+import time
+import tomllib
+import traceback
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+from mocap.atomic import TEMP_PREFIX, atomic_write_text
+from mocap.errors import FormatError, MocapError, SpecificationError
+from retarget.pipeline.stages import process_clip
+
+__all__ = [
+    "STEPS",
+    "BatchSummary",
+    "ClipJob",
+    "ClipStatus",
+    "clip_hash",
+    "discover_clips",
+    "is_complete",
+    "run_batch",
+    "run_clip",
+]
+
+STEPS = ("fit", "transfer", "keys", "render")
+CAPTURE_SUFFIXES = (".c3d", ".trc")
+#: Bumped when the pipeline changes what it writes, so that a re-run redoes older outputs.
+PIPELINE_VERSION = "1"
+
+
+@dataclass(frozen=True)
+class ClipJob:
+    """One clip to process: its input capture and the options that decide its outputs."""
+
+    name: str
+    capture: str
+    out_dir: str
+    target: str = "game"
+    subject: str | None = None
+    steps: tuple[str, ...] = STEPS
+    options: tuple[tuple[str, object], ...] = ()  # sorted (key, value) pairs, hashable
+
+    def option(self, key: str, default=None):
+        return dict(self.options).get(key, default)
+
+
+@dataclass
+class ClipStatus:
+    name: str
+    state: str  # "done", "failed", "skipped"
+    seconds: float = 0.0
+    error: str | None = None
+    outputs: dict = field(default_factory=dict)
+    metrics: dict = field(default_factory=dict)
+    input_hash: str = ""
+
+
+@dataclass
+class BatchSummary:
+    clips: list[ClipStatus]
+    seconds: float
+
+    @property
+    def failed(self) -> list[ClipStatus]:
+        return [c for c in self.clips if c.state == "failed"]
+
+    @property
+    def exit_code(self) -> int:
+        return 1 if self.failed else 0
+
+
+# --- finding clips ----------------------------------------------------------------------------
+def _clip_name(path: Path, taken: set[str]) -> str:
+    base = path.stem
+    name, k = base, 2
+    while name in taken:
+        name, k = f"{base}_{k}", k + 1
+    taken.add(name)
+    return name
+
+
+def discover_clips(inputs: Sequence[str], out_dir: str | Path, *, target: str = "game",
+                   subject: str | None = None, steps: Sequence[str] = STEPS,
+                   options: dict | None = None) -> list[ClipJob]:
+    """Expand files, folders, globs and TOML manifests into clip jobs (sorted, stable names).
+
+    A manifest (``.toml``) has ``[[clip]]`` tables with ``capture`` and optional ``name``, ``subject``,
+    ``target`` and any option; relative paths are relative to the manifest.
+    """
+    out_dir = Path(out_dir)
+    unknown = [s for s in steps if s not in STEPS]
+    if unknown:
+        raise SpecificationError(f"unknown step(s) {', '.join(unknown)}; steps: {', '.join(STEPS)}")
+    opts = dict(options or {})
+    jobs: list[ClipJob] = []
+    taken: set[str] = set()
+    files: list[Path] = []
+    for item in inputs:
+        p = Path(item)
+        if p.suffix.lower() == ".toml" and p.is_file():
+            jobs.extend(_manifest_jobs(p, out_dir, target, subject, steps, opts, taken))
+        elif p.is_dir():
+            files.extend(sorted(q for q in p.rglob("*") if q.suffix.lower() in CAPTURE_SUFFIXES))
+        elif p.exists():
+            files.append(p)
+        else:
+            matches = sorted(Path(m) for m in glob.glob(item, recursive=True))
+            if not matches:
+                raise SpecificationError(f"no capture matches {item!r}")
+            files.extend(m for m in matches if m.suffix.lower() in CAPTURE_SUFFIXES)
+    for f in files:
+        name = _clip_name(f, taken)
+        jobs.append(ClipJob(name, str(f.resolve()), str(out_dir / name), target, subject, tuple(steps),
+                            tuple(sorted(opts.items()))))
+    if not jobs:
+        raise SpecificationError("no C3D/TRC captures found in the inputs")
+    return jobs
+
+
+def _manifest_jobs(path: Path, out_dir: Path, target, subject, steps, opts, taken) -> list[ClipJob]:
+
+    try:
+        data = tomllib.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as exc:
+        raise FormatError(path, None, f"cannot read manifest: {exc}") from None
+    jobs = []
+    for i, clip in enumerate(data.get("clip", [])):
+        if "capture" not in clip:
+            raise FormatError(path, f"[[clip]] #{i + 1}", "missing 'capture'")
+        cap = (path.parent / clip["capture"]).resolve()
+        name = clip.get("name") or _clip_name(cap, taken)
+        taken.add(name)
+        subj = clip.get("subject", subject)
+        if subj is not None and not Path(subj).is_absolute() and (path.parent / subj).exists():
+            subj = str((path.parent / subj).resolve())
+        extra = {k: v for k, v in clip.items() if k not in ("capture", "name", "subject", "target")}
+        jobs.append(ClipJob(name, str(cap), str(out_dir / name), clip.get("target", target), subj,
+                            tuple(clip.get("steps", steps)), tuple(sorted({**opts, **extra}.items()))))
+    return jobs
+
+
+# --- completeness and hashing ---------------------------------------------------------------------
+def _file_digest(path: str | None, h) -> None:
+    if path is None:
+        h.update(b"<none>")
+        return
+    p = Path(path)
+    if p.is_file():
+        with p.open("rb") as fh:
+            for chunk in iter(lambda: fh.read(1 << 20), b""):
+                h.update(chunk)
+    else:
+        h.update(str(path).encode())  # a built-in rig name
+
+
+def clip_hash(job: ClipJob) -> str:
+    """Content hash of everything that decides a clip's outputs (inputs' bytes, target, steps, options)."""
+    h = hashlib.sha256()
+    h.update(PIPELINE_VERSION.encode())
+    _file_digest(job.capture, h)
+    _file_digest(job.subject, h)
+    _file_digest(job.target, h)
+    h.update(json.dumps([list(job.steps), list(job.options)], default=str).encode())
+    return h.hexdigest()[:20]
+
+
+def _status_path(job: ClipJob) -> Path:
+    return Path(job.out_dir) / "status.json"
+
+
+def is_complete(job: ClipJob, digest: str | None = None) -> bool:
+    """True when the clip's status says done for the same inputs and every listed output exists."""
+    p = _status_path(job)
+    try:
+        st = json.loads(p.read_text())
+    except (OSError, json.JSONDecodeError):
+        return False
+    if st.get("state") != "done" or st.get("input_hash") != (digest or clip_hash(job)):
+        return False
+    return all((Path(job.out_dir) / rel).is_file() for rel in st.get("outputs", {}).values())
+
+
+def _remove_leftovers(out_dir: Path) -> int:
+    n = 0
+    if out_dir.exists():
+        for p in out_dir.rglob(f"{TEMP_PREFIX}*"):
+            p.unlink(missing_ok=True)
+            n += 1
+    return n
+
+
+# --- running ---------------------------------------------------------------------------------------
+def run_clip(job: ClipJob) -> ClipStatus:
+    """Process one clip; never raises. Writes ``status.json`` last (done or failed)."""
+    t0 = time.perf_counter()
+    digest = clip_hash(job)
+    out = Path(job.out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        outputs, metrics = process_clip(job)
+        status = ClipStatus(job.name, "done", time.perf_counter() - t0, None, outputs, metrics, digest)
+    except MocapError as exc:
+        status = ClipStatus(job.name, "failed", time.perf_counter() - t0, str(exc), {}, {}, digest)
+    except Exception as exc:  # noqa: BLE001 - a bug must not stop the batch either; its traceback is kept
+        tb = traceback.format_exc(limit=8)
+        status = ClipStatus(job.name, "failed", time.perf_counter() - t0,
+                            f"internal error: {type(exc).__name__}: {exc}", {}, {"traceback": tb}, digest)
+    atomic_write_text(out / "status.json", json.dumps(asdict(status), indent=1, default=float))
+    return status
+
+
+def _map_local(jobs: list[ClipJob], n_workers: int) -> Iterable[ClipStatus]:
+    if n_workers <= 1:
+        for j in jobs:
+            yield run_clip(j)
+        return
+    # 'spawn' keeps workers free of the parent's threads and GL/CasADi state
+    ctx = multiprocessing.get_context("spawn")
+    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
+        futures = [pool.submit(run_clip, j) for j in jobs]
+        for fut in as_completed(futures):
+            yield fut.result()
+
+
+def _map_dask(jobs: list[ClipJob], address: str) -> Iterable[ClipStatus]:
+    # distributed is imported on use: it costs a second of start-up and only --scheduler needs it
+    from distributed import Client
+    from distributed import as_completed as dask_completed
+
+    try:
+        client = Client(address, timeout="20s")
+    except (OSError, TimeoutError) as exc:
+        raise SpecificationError(f"cannot reach the Dask scheduler at {address!r}: {exc}") from None
+    try:
+        # pure=False: a clip is an action with side effects (files), never deduplicated by Dask
+        futures = client.map(run_clip, jobs, pure=False)
+        for fut in dask_completed(futures):
+            yield fut.result()
+    finally:
+        client.close()
+
+
+def run_batch(jobs: Sequence[ClipJob], out_dir: str | Path, *, n_workers: int | None = None,
+              scheduler: str | None = None, force: bool = False,
+              on_result: Callable[[ClipStatus, int, int], None] | None = None) -> BatchSummary:
+    """Run every job not already complete; write ``summary.json``, ``summary.csv`` and ``index.html``."""
+    t0 = time.perf_counter()
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    _remove_leftovers(out_dir)
+    results: dict[str, ClipStatus] = {}
+    todo: list[ClipJob] = []
+    for job in jobs:
+        digest = clip_hash(job)
+        if not force and is_complete(job, digest):
+            st = json.loads(_status_path(job).read_text())
+            results[job.name] = ClipStatus(job.name, "skipped", st.get("seconds", 0.0), None,
+                                           st.get("outputs", {}), st.get("metrics", {}), digest)
+        else:
+            todo.append(job)
+    done = len(results)
+    for job in jobs:
+        if job.name in results and on_result:
+            on_result(results[job.name], done, len(jobs))
+    n_workers = n_workers or os.cpu_count() or 1
+    stream = _map_dask(todo, scheduler) if scheduler else _map_local(todo, min(n_workers, max(1, len(todo))))
+    for status in stream:
+        results[status.name] = status
+        done += 1
+        if on_result:
+            on_result(status, done, len(jobs))
+    ordered = [results[j.name] for j in jobs]
+    summary = BatchSummary(ordered, time.perf_counter() - t0)
+    write_summary(summary, out_dir)
+    return summary
+
+
+# --- summary ---------------------------------------------------------------------------------------
+SUMMARY_COLUMNS = ("name", "state", "seconds", "marker_rms_mm", "foot_skating_mm", "keys_ratio", "error")
+
+
+def _row(c: ClipStatus) -> dict:
+    m = c.metrics or {}
+    return {"name": c.name, "state": c.state, "seconds": round(float(c.seconds), 3),
+            "marker_rms_mm": m.get("marker_rms_mm"), "foot_skating_mm": m.get("foot_skating_mm"),
+            "keys_ratio": m.get("keys_ratio"), "error": c.error or ""}
+
+
+def write_summary(summary: BatchSummary, out_dir: Path) -> None:
+    rows = [_row(c) for c in summary.clips]
+    data = {"clips": rows, "seconds": summary.seconds, "total": len(rows),
+            "done": sum(r["state"] in ("done", "skipped") for r in rows),
+            "failed": sum(r["state"] == "failed" for r in rows)}
+    atomic_write_text(out_dir / "summary.json", json.dumps(data, indent=1, default=float))
+    buf = io.StringIO()
+    w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS)
+    w.writeheader()
+    w.writerows(rows)
+    atomic_write_text(out_dir / "summary.csv", buf.getvalue())
+    atomic_write_text(out_dir / "index.html", _index_html(summary, out_dir))
+
+
+def _index_html(summary: BatchSummary, out_dir: Path) -> str:
+    cells = []
+    for c in summary.clips:
+        thumb = c.outputs.get("thumbnail")
+        img = (f'<img src="{html.escape(c.name)}/{html.escape(thumb)}" width="240">' if thumb else "")
+        r = _row(c)
+        colour = {"failed": "#fdd", "done": "#dfd", "skipped": "#eef"}.get(c.state, "#fff")
+        links = " ".join(f'<a href="{html.escape(c.name)}/{html.escape(v)}">{html.escape(k)}</a>'
+                         for k, v in sorted(c.outputs.items()) if k != "thumbnail")
+        cells.append(
+            f'<tr style="background:{colour}"><td>{img}</td><td><b>{html.escape(c.name)}</b><br>{c.state}'
+            f'</td><td>{r["marker_rms_mm"] if r["marker_rms_mm"] is not None else ""}</td>'
+            f'<td>{r["foot_skating_mm"] if r["foot_skating_mm"] is not None else ""}</td>'
+            f'<td>{r["keys_ratio"] if r["keys_ratio"] is not None else ""}</td><td>{r["seconds"]}</td>'
+            f'<td>{links}</td><td>{html.escape(c.error or "")}</td></tr>')
+    return ("<!doctype html><meta charset=utf-8><title>Batch summary</title>"
+            "<style>body{font-family:sans-serif}td,th{padding:4px 8px;vertical-align:top}</style>"
+            f"<h1>Batch summary</h1><p>{len(summary.clips)} clips, {len(summary.failed)} failed, "
+            f"{summary.seconds:.1f} s</p><table><tr><th></th><th>clip</th><th>marker RMS (mm)</th>"
+            "<th>foot skating (mm)</th><th>keys ratio</th><th>seconds</th><th>outputs</th><th>error</th></tr>"
+            + "".join(cells) + "</table>")
