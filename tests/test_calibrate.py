@@ -22,14 +22,8 @@ from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.rigs import rig_from_file
 from retarget.calibration import CalibrationOptions, calibrate, save_subject, subject_rig_dict
 from retarget.calibration.frames import estimate_uniform_scale, is_static, select_frames
-from retarget.calibration.model import (
-    CalibrationModel,
-    JointProblem,
-    mirror_joint_name,
-    parameter_sd,
-    solve_joint,
-    solve_joint_ipopt,
-)
+from retarget.calibration.joint_solver import JointProblem, solve_joint, solve_joint_ipopt
+from retarget.calibration.model import CalibrationModel, mirror_joint_name, parameter_sd
 from retarget.calibration.poses import fit_poses
 
 RIG = load_rig("human")

@@ -172,7 +172,7 @@ def test_compiled_and_virtual_machine_functions_agree(human, tmp_path):
     if codegen.find_compiler() is None:
         pytest.skip("no C compiler on this machine: the compiled path cannot be checked")
     from retarget.ik import IKOptions
-    from retarget.ik.solver import _lm_functions
+    from retarget.ik.lm_kernel import lm_functions as _lm_functions
 
     cf = _lm_functions(human, IKOptions(), None)  # the shared cache (compiled once per machine)
     assert cf.compiled and cf.library.exists()
@@ -223,7 +223,7 @@ def test_a_cached_library_is_loaded_without_building_the_graphs(human):
     if codegen.find_compiler() is None:
         pytest.skip("no C compiler on this machine: nothing is cached")
     from retarget.ik import IKOptions
-    from retarget.ik.solver import _lm_functions
+    from retarget.ik.lm_kernel import lm_functions as _lm_functions
 
     cf = _lm_functions(human, IKOptions(), None)
 

@@ -53,28 +53,10 @@ def jump(subject: Subject, feet, *, seconds: float, rate: float, speed: float = 
     return g
 
 
-def _jump_once(subject: Subject, feet, *, seconds: float, rate: float, speed: float, rng: np.random.Generator,
-               lean: float) -> GeneratedMotion:
-    sk = subject.skeleton
-    z_stand = float(sk.offsets[sk.roots[0], 2])
-    prints = footprints(subject, feet, extra_width=0.04, toe_out=rng.uniform(4, 8) * _D)
-    push_pitch = 35 * _D
-    land_pitch = 22 * _D
-    # the highest pelvis at take-off: legs at `_REACH` of their length, heels raised by `push_pitch`
-    hip_dy = abs(prints[0].xy[1] - sk.offsets[feet[0].hip, 1])
-
-    def reach_height(pitch: float, reach: float) -> float:
-        """Pelvis height at which the legs, at ``reach`` of their length, put the raised feet on the floor."""
-        ankle, _ = prints[0].pose(np.array([-pitch]))
-        L = reach * feet[0].reach
-        return float(ankle[0, 2] + np.sqrt(L * L - hip_dy ** 2) - sk.offsets[feet[0].hip, 2])
-
-    z_to = reach_height(push_pitch, _REACH) - 0.004
-    z_td = reach_height(land_pitch, 0.975)  # touch-down with the knees a little flexed
-    z_top = 0.99 * z_stand
-    slow = 1.0 / speed
-
-    # --- the timeline ---------------------------------------------------------------------------
+def _timeline(subject: Subject, feet, prints, rng: np.random.Generator, *, seconds: float, slow: float,
+              lean: float, z_to: float, z_td: float) -> list[tuple]:
+    """The jumps' events: per jump ``(t0, t_down, t_off, t_land, t_abs, t_up, (v0, v_td), dip, land)``
+    (times in s, take-off and touch-down speeds in m/s, the dip and landing crouches)."""
     events = []
     t = 0.6 * slow
     while True:
@@ -97,6 +79,58 @@ def _jump_once(subject: Subject, feet, *, seconds: float, rate: float, speed: fl
         t = t_up + rng.uniform(0.4, 0.8) * slow
         if t > seconds:
             break
+
+    return events
+
+
+def _body_track(events: list[tuple]) -> KeyTrack:
+    """Keys of the trunk, head and arms over the jumps (arms swing back in the dip, up at take-off)."""
+    track = KeyTrack(sided(ARMS_DOWN))
+    upright = {"pelvis_x": 0.0, "pelvis_tilt": 0.0, "spine_lower_flex": 0.0, "spine_mid_flex": 0.0, "neck_flex": 0.0}
+    for (t0, t_down, t_off, t_land, t_abs, t_up, _v, dip, land) in events:
+        track.key(t0, **upright)
+        track.key(t_down, pelvis_x=dip[1], pelvis_tilt=30 * _D, spine_lower_flex=10 * _D, spine_mid_flex=8 * _D,
+                  neck_flex=-25 * _D)
+        track.key(t_off, pelvis_x=0.0, pelvis_tilt=4 * _D, spine_lower_flex=0.0, spine_mid_flex=0.0, neck_flex=-4 * _D)
+        track.key(t_land, pelvis_x=0.0, pelvis_tilt=8 * _D, spine_lower_flex=2 * _D, spine_mid_flex=2 * _D,
+                  neck_flex=-6 * _D)
+        # the hips go back early in the landing, so the knees do not shoot forward over the toes
+        t_mid = t_land + 0.35 * (t_abs - t_land)
+        track.key(t_mid, pelvis_x=0.8 * land[1], pelvis_tilt=18 * _D)
+        track.key(t_abs, pelvis_x=land[1], pelvis_tilt=24 * _D, spine_lower_flex=8 * _D, spine_mid_flex=6 * _D,
+                  neck_flex=-20 * _D)
+        track.key(t_up, **upright)
+        track.both(t0, **{"shoulder_{}_flex": 4 * _D, "elbow_{}_flex": 12 * _D})
+        track.both(t_down, **{"shoulder_{}_flex": -45 * _D, "elbow_{}_flex": 15 * _D})
+        track.both(t_off, **{"shoulder_{}_flex": 95 * _D, "elbow_{}_flex": 10 * _D})
+        track.both(t_land, **{"shoulder_{}_flex": 70 * _D, "elbow_{}_flex": 15 * _D})
+        track.both(t_abs, **{"shoulder_{}_flex": 40 * _D, "elbow_{}_flex": 20 * _D})
+        track.both(t_up, **{"shoulder_{}_flex": 4 * _D, "elbow_{}_flex": 12 * _D})
+    return track
+
+
+def _jump_once(subject: Subject, feet, *, seconds: float, rate: float, speed: float, rng: np.random.Generator,
+               lean: float) -> GeneratedMotion:
+    sk = subject.skeleton
+    z_stand = float(sk.offsets[sk.roots[0], 2])
+    prints = footprints(subject, feet, extra_width=0.04, toe_out=rng.uniform(4, 8) * _D)
+    push_pitch = 35 * _D
+    land_pitch = 22 * _D
+    # the highest pelvis at take-off: legs at `_REACH` of their length, heels raised by `push_pitch`
+    hip_dy = abs(prints[0].xy[1] - sk.offsets[feet[0].hip, 1])
+
+    def reach_height(pitch: float, reach: float) -> float:
+        """Pelvis height at which the legs, at ``reach`` of their length, put the raised feet on the floor."""
+        ankle, _ = prints[0].pose(np.array([-pitch]))
+        L = reach * feet[0].reach
+        return float(ankle[0, 2] + np.sqrt(L * L - hip_dy ** 2) - sk.offsets[feet[0].hip, 2])
+
+    z_to = reach_height(push_pitch, _REACH) - 0.004
+    z_td = reach_height(land_pitch, 0.975)  # touch-down with the knees a little flexed
+    z_top = 0.99 * z_stand
+    slow = 1.0 / speed
+
+    events = _timeline(subject, feet, prints, rng, seconds=seconds, slow=slow, lean=lean, z_to=z_to, z_td=z_td)
 
     def pelvis_z(tt: np.ndarray) -> np.ndarray:
         z = np.full(tt.shape, z_top)
@@ -174,28 +208,7 @@ def _jump_once(subject: Subject, feet, *, seconds: float, rate: float, speed: fl
             del rate_td
         return out
 
-    # --- the body ---------------------------------------------------------------------------------
-    track = KeyTrack(sided(ARMS_DOWN))
-    upright = {"pelvis_x": 0.0, "pelvis_tilt": 0.0, "spine_lower_flex": 0.0, "spine_mid_flex": 0.0, "neck_flex": 0.0}
-    for (t0, t_down, t_off, t_land, t_abs, t_up, _v, dip, land) in events:
-        track.key(t0, **upright)
-        track.key(t_down, pelvis_x=dip[1], pelvis_tilt=30 * _D, spine_lower_flex=10 * _D, spine_mid_flex=8 * _D,
-                  neck_flex=-25 * _D)
-        track.key(t_off, pelvis_x=0.0, pelvis_tilt=4 * _D, spine_lower_flex=0.0, spine_mid_flex=0.0, neck_flex=-4 * _D)
-        track.key(t_land, pelvis_x=0.0, pelvis_tilt=8 * _D, spine_lower_flex=2 * _D, spine_mid_flex=2 * _D,
-                  neck_flex=-6 * _D)
-        # the hips go back early in the landing, so the knees do not shoot forward over the toes
-        t_mid = t_land + 0.35 * (t_abs - t_land)
-        track.key(t_mid, pelvis_x=0.8 * land[1], pelvis_tilt=18 * _D)
-        track.key(t_abs, pelvis_x=land[1], pelvis_tilt=24 * _D, spine_lower_flex=8 * _D, spine_mid_flex=6 * _D,
-                  neck_flex=-20 * _D)
-        track.key(t_up, **upright)
-        track.both(t0, **{"shoulder_{}_flex": 4 * _D, "elbow_{}_flex": 12 * _D})
-        track.both(t_down, **{"shoulder_{}_flex": -45 * _D, "elbow_{}_flex": 15 * _D})
-        track.both(t_off, **{"shoulder_{}_flex": 95 * _D, "elbow_{}_flex": 10 * _D})
-        track.both(t_land, **{"shoulder_{}_flex": 70 * _D, "elbow_{}_flex": 15 * _D})
-        track.both(t_abs, **{"shoulder_{}_flex": 40 * _D, "elbow_{}_flex": 20 * _D})
-        track.both(t_up, **{"shoulder_{}_flex": 4 * _D, "elbow_{}_flex": 12 * _D})
+    track = _body_track(events)
     nan = np.nan
     # just after take-off the extending joints brake (a few degrees further on), then the legs tuck
     tuck = (np.array([0.1, 0.5]),

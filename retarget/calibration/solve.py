@@ -32,19 +32,12 @@ Shapes: ``K`` frames used, ``D`` DOFs, ``S`` length parameters, ``M`` markers. M
 
 from __future__ import annotations
 
-import json
-import math
 import time
-from collections.abc import Callable, Sequence
-from dataclasses import dataclass, field
-from typing import NamedTuple
 
 import numpy as np
 
-from mocap.atomic import atomic_write_text
 from mocap.errors import SpecificationError
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
-from mocap.rigs import Site, rig_to_dict
 from mocap.skeleton import Skeleton
 from retarget.calibration.frames import (
     estimate_uniform_scale,
@@ -52,171 +45,26 @@ from retarget.calibration.frames import (
     quiet_nan,
     select_frames,
 )
-from retarget.calibration.model import (
-    CalibrationModel,
-    JointProblem,
-    parameter_sd,
-    shape_information,
-    solve_joint,
-    solve_joint_ipopt,
-)
+from retarget.calibration.joint_solver import JointProblem, solve_joint, solve_joint_ipopt
+from retarget.calibration.model import CalibrationModel
+from retarget.calibration.options import MIN_HOLD_SECONDS, CalibrationOptions, CalibrationResult
 from retarget.calibration.poses import fit_poses, reseed_frames, track_trial
 from retarget.calibration.posture import (
-    ReferencePosture,
     choose_reference_frames,
-    posture_cost,
     posture_report,
     posture_terms,
     still_start,
 )
+from retarget.calibration.report import (
+    calibration_report,
+    determination_warnings,
+    identifiability,
+    name_list,
+    still_joints,
+    structural_gaps,
+)
 
-__all__ = [
-    "CalibrationOptions",
-    "CalibrationResult",
-    "calibrate",
-    "estimate_uniform_scale",
-    "fit_poses",
-    "is_static",
-    "reseed_frames",
-    "save_subject",
-    "select_frames",
-    "subject_rig_dict",
-    "track_trial",
-]
-
-
-#: Shortest still stretch at the start of a trial (s) that is taken as the calibration posture held.
-MIN_HOLD_SECONDS = 0.2
-
-
-@dataclass(frozen=True)
-class CalibrationOptions:
-    """Settings of :func:`calibrate` (keyword-only; the defaults suit a human capture in metres).
-
-    Attributes
-    ----------
-    n_frames : int
-        Frames of a moving trial used in the joint problem (spread over the motion, fewest gaps).
-    frames : sequence of int or None
-        Use exactly these frame indices instead of choosing.
-    static : bool or None
-        Treat the trial as a static pose (``None``: decide from the motion, see :func:`is_static`).
-    height : float or None
-        The subject's standing height (m) if known; the uniform starting scale is
-        ``height / template_height``. ``None`` estimates the scale from the markers' vertical extent
-        (its median over the frames against the template's in its zero pose).
-    template_height : float or None
-        The template's standing height (m) for ``height`` (the CLI passes the rig's head-top to sole
-        sites); ``None``: the vertical extent of the template's markers.
-    noise : float
-        σ of the marker term (m); sets how strongly data outweigh the priors.
-    offset_prior : float
-        σ (m) of each marker offset coordinate around its scaled nominal placement.
-    scale_prior : float
-        σ of each segment scale relative to the uniform scale (0.2 = 20 %).
-    scale_bounds : (float, float)
-        Hard bounds of each segment scale, relative to the uniform scale.
-    offset_bound : float
-        Hard bound (m) of each offset coordinate around its scaled nominal placement.
-    symmetry : float or None
-        σ of the relative difference between a left and a right segment (``None``: no symmetry prior).
-    chain_prior : float or None
-        σ of the relative difference between consecutive collinear segments of a chain
-        (:meth:`CalibrationModel.chain_pairs`); only matters where the markers do not separate them.
-    spine_coupling : float or None
-        σ (rad) of the difference between parallel DOFs of consecutive, nearly redundant ball joints
-        (:meth:`CalibrationModel.coupled_dofs`: the pieces of a spine, neck and head), so that a chain
-        the few markers on it cannot resolve bends smoothly instead of zig-zagging.
-    pose_prior : float
-        ε of the small pull of every rotation DOF toward 0 (keeps DOFs no marker sees defined).
-    undetermined_tol : float
-        A length or offset whose data-only standard deviation exceeds this (m) is reported undetermined.
-    still_tol_deg : float
-        A joint whose every DOF moves less than this over the frames used "never moves".
-    max_iter : int
-        Iteration limit of the joint solver.
-    solver : {"lm", "ipopt"}
-        The structured Levenberg–Marquardt of :func:`retarget.calibration.model.solve_joint` (fast), or
-        IPOPT through ``casadi.nlpsol`` with the exact Hessian (a reference; slow to build for many frames).
-    initial_poses : {"auto", "ik", "own"}
-        Where the starting poses come from: ``retarget.ik`` if importable (``auto``), or this module's
-        damped least squares.
-    reference_posture : ReferencePosture or None
-        The posture the subject holds at one frame of the trial (:mod:`retarget.calibration.posture`):
-        a prior on those DOFs there, which fixes the zero of the joints whose markers cannot (hands,
-        feet, the split of a bend along the spine). ``None``: no such prior.
-    progress : callable or None
-        Called with short progress messages (``print`` for the CLI).
-    """
-
-    n_frames: int = 200
-    frames: Sequence[int] | None = None
-    static: bool | None = None
-    height: float | None = None
-    template_height: float | None = None
-    noise: float = 0.005
-    offset_prior: float = 0.02
-    scale_prior: float = 0.2
-    scale_bounds: tuple[float, float] = (0.6, 1.6)
-    offset_bound: float = 0.1
-    symmetry: float | None = 0.03
-    chain_prior: float | None = 0.1
-    spine_coupling: float | None = None
-    pose_prior: float = 1e-3
-    undetermined_tol: float = 0.005
-    still_tol_deg: float = 10.0
-    max_iter: int = 100
-    solver: str = "lm"
-    initial_poses: str = "auto"
-    reference_posture: ReferencePosture | None = None
-    progress: Callable[[str], None] | None = field(default=None, compare=False)
-
-    def __post_init__(self) -> None:
-        if self.n_frames < 1:
-            raise SpecificationError(f"n_frames must be >= 1, got {self.n_frames}")
-        for name in ("noise", "offset_prior", "scale_prior", "offset_bound", "undetermined_tol"):
-            v = getattr(self, name)
-            if not (v > 0 and math.isfinite(v)):
-                raise SpecificationError(f"{name} must be positive, got {v}")
-        lo, hi = self.scale_bounds
-        if not (0 < lo < 1 < hi):
-            raise SpecificationError(f"scale_bounds must satisfy 0 < lo < 1 < hi, got {self.scale_bounds}")
-        for name in ("symmetry", "chain_prior", "spine_coupling"):
-            v = getattr(self, name)
-            if v is not None and not (v > 0 and math.isfinite(v)):
-                raise SpecificationError(f"{name} must be positive or None, got {v}")
-        for name in ("height", "template_height"):
-            v = getattr(self, name)
-            if v is not None and not (v > 0 and math.isfinite(v)):
-                raise SpecificationError(f"{name} must be positive, got {v}")
-        if self.solver not in ("lm", "ipopt"):
-            raise SpecificationError(f"solver must be 'lm' or 'ipopt', got {self.solver!r}")
-        if self.reference_posture is not None and not isinstance(self.reference_posture, ReferencePosture):
-            raise SpecificationError(f"reference_posture must be a ReferencePosture, got {type(self.reference_posture).__name__}")
-        if self.initial_poses not in ("auto", "ik", "own"):
-            raise SpecificationError(f"initial_poses must be 'auto', 'ik' or 'own', got {self.initial_poses!r}")
-
-
-class CalibrationResult(NamedTuple):
-    """What :func:`calibrate` found.
-
-    skeleton : Skeleton — the subject (template offsets times the fitted scales)
-    marker_set : MarkerSet — on ``skeleton``, with the fitted offsets (markers absent from the trial
-        keep their scaled nominal placement)
-    report : dict — JSON-ready: scales, lengths, residuals (mm), what was not determined, solver stats
-    warnings : list of str — what the trial could not determine, in words
-    q : ndarray (K, D) — poses of the frames used
-    frames : ndarray (K,) int — their indices in the trial (for a static trial, the middle frame)
-    body_scales : ndarray (J,) — each joint frame's scale (to scale sites and other attached points)
-    """
-
-    skeleton: Skeleton
-    marker_set: MarkerSet
-    report: dict
-    warnings: list
-    q: np.ndarray
-    frames: np.ndarray
-    body_scales: np.ndarray
+__all__ = ["calibrate"]
 
 
 # --- the joint problem ---------------------------------------------------------------------------
@@ -292,146 +140,6 @@ def _trial_markers(trajectories: Trajectories, marker_set: MarkerSet
     return present, absent, ignored, Y_all, warnings
 
 
-class _Identifiability(NamedTuple):
-    """Standard deviations of lengths (m) and offsets (m, largest axis) — from the data alone and with
-    the priors — and what the trial leaves undetermined."""
-
-    len_data: np.ndarray
-    len_post: np.ndarray
-    off_data: np.ndarray
-    off_post: np.ndarray
-    undetermined_lengths: list[str]
-    undetermined_offsets: list[str]
-    fixed_by_posture: list[str]
-
-
-def _identifiability(model: CalibrationModel, pb: JointProblem, W: np.ndarray, q: np.ndarray,
-                     scale: np.ndarray, offsets: np.ndarray, rms: float, unseen: np.ndarray, static: bool,
-                     opts: CalibrationOptions, ref_rows: np.ndarray | None) -> _Identifiability:
-    """What the trial determines: standard deviations from the data alone (poses profiled out) and with
-    the priors, from the information matrix at the solution."""
-    sk = model.skeleton
-    names = model.marker_set.names
-    M = len(names)
-    sigma = max(rms / math.sqrt(3.0), 5e-4)  # per-coordinate noise from the 3-D RMS
-    theta = np.concatenate([scale, offsets.ravel()])
-    info = shape_information(model, pb.y, W, q, theta)
-    prior_info = pb.prior_A.T @ pb.prior_A  # the priors' information (they are divided by their σ)
-    sd_data = parameter_sd(info, sigma)
-    sd_with_posture = sd_data
-    if ref_rows is not None:
-        # the same with what the stated posture says about that frame (σ²/σ_posture², in metres)
-        info = shape_information(model, pb.y, W, q, theta,
-                                 posture=posture_cost(sk, pb.posture, q)[2] * sigma ** 2)
-        sd_with_posture = parameter_sd(info, sigma)
-    sd_post = np.sqrt(np.clip(np.diag(np.linalg.inv(info / sigma ** 2 + prior_info)), 0, None))
-    sd_prior = np.sqrt(np.clip(np.diag(np.linalg.inv(prior_info)), 0, None))
-    L0 = model.nominal_lengths()
-    S = model.n_scales
-    len_data, len_post, len_prior = sd_data[:S] * L0, sd_post[:S] * L0, sd_prior[:S] * L0
-    off_data = sd_data[S:].reshape(M, 3).max(axis=1)
-    off_post = sd_post[S:].reshape(M, 3).max(axis=1)
-    off_prior = sd_prior[S:].reshape(M, 3).max(axis=1)
-    off_data[unseen] = np.inf
-    off_posture = sd_with_posture[S:].reshape(M, 3).max(axis=1)
-    off_posture[unseen] = np.inf
-    if static:
-        # one posture: nothing is determined by the data alone; say which the priors hold on their own
-        und_len = [model.length_names[i] for i in range(S) if len_post[i] > 0.7 * len_prior[i]]
-        und_off = [names[m] for m in range(M) if unseen[m] or off_post[m] > 0.7 * off_prior[m]]
-    else:
-        und_len = [model.length_names[i] for i in range(S) if not len_data[i] <= opts.undetermined_tol]
-        und_off = [names[m] for m in range(M) if not off_data[m] <= opts.undetermined_tol]
-    # offsets that only the stated posture pins (a gauge freedom of their segment): as good as it was held
-    by_posture = [n for n in und_off if off_posture[names.index(n)] <= opts.undetermined_tol]
-    und_off = [n for n in und_off if n not in by_posture]
-    return _Identifiability(len_data, len_post, off_data, off_post, und_len, und_off, by_posture)
-
-
-def _still_joints(sk: Skeleton, q: np.ndarray, tol_deg: float) -> list[str]:
-    """Joints (below the root) whose rotation DOFs move less than ``tol_deg`` over the poses ``q (K, D)``."""
-    if q.shape[0] < 2:
-        return []
-    q_range = np.ptp(q, axis=0)
-    still = []
-    for j in range(sk.n_joints):
-        sl = sk.dof_slice(j)
-        rot = [i for i in range(sl.start, sl.stop) if sk.dof_is_rotation[i]]
-        if rot and sk.parents[j] >= 0 and np.degrees(q_range[rot]).max() < tol_deg:
-            still.append(sk.joint_names[j])
-    return still
-
-
-def _determination_warnings(static: bool, still: list[str], und_len: list[str], und_off: list[str],
-                            opts: CalibrationOptions) -> list[str]:
-    """What a user must know about the lengths and offsets the trial cannot determine."""
-    warnings: list[str] = []
-    if static:
-        warnings.append(
-            "static trial: one posture cannot separate a segment's length from where its markers sit along "
-            "it, nor locate joint centres functionally; lengths and offsets come from the markers' spread "
-            "through the marker set's nominal placements (scaled with each segment), so they are as good "
-            "as those placements. Not informed even that way (held at the uniform scale / nominal offset): "
-            f"lengths {_names(und_len)}; offsets {_names(und_off)}. Calibrate from a range-of-motion trial "
-            "(every joint moved) to determine them.")
-    else:
-        if still:
-            warnings.append(f"joint(s) that never move (< {opts.still_tol_deg:g}° over the frames used): "
-                            f"{_names(still)}; lengths and offsets next to them rest on the priors")
-        if und_len:
-            warnings.append(f"segment length(s) the trial does not determine (data-only σ > "
-                            f"{opts.undetermined_tol * 1e3:g} mm), held by the priors: {_names(und_len)}")
-        if und_off:
-            warnings.append(f"marker offset(s) the trial does not determine (data-only σ > "
-                            f"{opts.undetermined_tol * 1e3:g} mm), held by the priors: {_names(und_off)}")
-    return warnings
-
-
-def _report(trajectories: Trajectories, model: CalibrationModel, subject: Skeleton, opts: CalibrationOptions,
-            sol, static: bool, median: bool, frames: np.ndarray, s_uniform: float, source: str,
-            present: list[str], ignored: list[str], absent: list[str], scale: np.ndarray, offsets: np.ndarray,
-            prior_offsets: np.ndarray, sd: _Identifiability, err: np.ndarray, rms: float,
-            per_marker: np.ndarray, per_frame: np.ndarray, still: list[str], posture_section: dict | None,
-            warnings: list[str], K: int) -> dict:
-    """The calibration report (JSON-ready; lengths in m, errors and σ in mm)."""
-    sk = model.skeleton
-    names = model.marker_set.names
-    M = len(names)
-    len_post, len_data, off_post, off_data = sd.len_post, sd.len_data, sd.off_post, sd.off_data
-    und_len, und_off = sd.undetermined_lengths, sd.undetermined_offsets
-    lengths = np.linalg.norm(subject.offsets[model.length_joints], axis=1)
-    return {
-        "trial": {"frames": trajectories.n_frames, "rate": trajectories.rate,
-                  "source_units": trajectories.source_units, "source_up": trajectories.source_up,
-                  "markers_used": present, "markers_ignored": ignored, "markers_absent": absent},
-        "static": bool(static),
-        "frames_used": "median of all frames" if median else [int(f) for f in frames],
-        "uniform_scale": s_uniform,
-        "initial_poses": source,
-        "scales": {n: float(v) for n, v in zip(model.length_names, scale)},
-        "lengths_m": {n: float(v) for n, v in zip(model.length_names, lengths)},
-        "length_sd_mm": {n: _finite_mm(v) for n, v in zip(model.length_names, len_post)},
-        "length_sd_data_mm": {n: _finite_mm(v) for n, v in zip(model.length_names, len_data)},
-        "offset_sd_mm": {n: _finite_mm(v) for n, v in zip(names, off_post)},
-        "offset_sd_data_mm": {n: _finite_mm(v) for n, v in zip(names, off_data)},
-        "offset_change_mm": {n: float(1e3 * np.linalg.norm(offsets[m] - prior_offsets[m]))
-                             for m, n in enumerate(names)},
-        "residuals": {
-            "rms_mm": 1e3 * rms,
-            "max_mm": float(1e3 * np.nanmax(err)) if np.isfinite(err).any() else None,
-            "per_marker_rms_mm": {n: _finite_mm(v) for n, v in zip(names, per_marker)},
-            "per_frame_rms_mm": [_finite_mm(v) for v in per_frame],
-        },
-        "undetermined": {"lengths": und_len, "offsets": und_off, "still_joints": still},
-        "reference_posture": posture_section,
-        "solver": {"method": opts.solver, "status": sol.status, "iterations": sol.iterations,
-                   "seconds": sol.seconds, "converged": sol.converged, "cost": sol.cost,
-                   "unknowns": int(K * sk.n_dofs + model.n_scales + 3 * M)},
-        "options": dict(_options_dict(opts).items()),
-        "warnings": list(warnings),
-    }
-
-
 def _rows(Y_all: np.ndarray, rate: float, opts: CalibrationOptions, frames: np.ndarray | None, median: bool,
           tracked: np.ndarray | None, sk: Skeleton, warnings: list[str]):
     """The rows of the joint problem: ``(Y (K, M, 3), source row of each, frames, reference frames,
@@ -493,6 +201,52 @@ def _starting_poses(tracked: np.ndarray | None, rows_src: np.ndarray, start_sk: 
         source = "own damped least squares"
         q0 = fit_poses(start_sk, start_ms.joints, start_ms.offsets, wm, Y)
     return q0, source, tracked
+
+
+def _solve_with_reseeding(model: CalibrationModel, pb: JointProblem, q0: np.ndarray, theta0: np.ndarray,
+                          W: np.ndarray, Y: np.ndarray, opts: CalibrationOptions, say):
+    """A short first solve; then frames stuck in a local minimum (an arm folded the wrong way) are
+    re-seeded on the geometry found so far, from the frames that fit; then the full solve."""
+    marker_set = model.marker_set
+    M = marker_set.n_markers
+    solve = solve_joint_ipopt if opts.solver == "ipopt" else solve_joint
+    first = {"max_iter": min(15, opts.max_iter)} | ({} if opts.solver == "ipopt" else {"tol": 1e-4})
+    sol = solve(model, pb, q0, theta0, **first)
+    for _round in range(2):
+        sk_now = model.scaled_skeleton(sol.theta[:model.n_scales])
+        off_now = sol.theta[model.n_scales:].reshape(M, 3)
+        q_new, improved = reseed_frames(sk_now, marker_set.joints, off_now, W, Y, sol.q, retry_rms=3 * opts.noise)
+        if improved.size == 0:
+            break
+        say(f"re-seeded {improved.size} frame(s) stuck in a local minimum")
+        sol = solve(model, pb, q_new, sol.theta, **first)
+    return solve(model, pb, sol.q, sol.theta, max_iter=opts.max_iter)
+
+
+def _residuals(model: CalibrationModel, q: np.ndarray, scale: np.ndarray, offsets: np.ndarray, Y: np.ndarray,
+               vis: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Marker errors at the frames used: ``(err (K, M) NaN at gaps, per-marker RMS, per-frame RMS,
+    overall RMS)``, metres."""
+    x = model.marker_positions(q, scale, offsets)
+    err = np.linalg.norm(x - Y, axis=-1)
+    with quiet_nan():
+        per_marker = np.sqrt(np.nanmean(err ** 2, axis=0))
+        per_frame = np.sqrt(np.nanmean(err ** 2, axis=1))
+        rms = float(np.sqrt(np.nanmean(err[vis] ** 2)))
+    return err, per_marker, per_frame, rms
+
+
+def _posture_section(sk: Skeleton, posture, q_held: np.ndarray, where: str, by_posture: list[str],
+                     warnings: list[str], frames_text) -> dict:
+    """The report's reference-posture section; warns (into ``warnings``) when the subject was > 3σ off."""
+    section = posture_report(sk, posture, q_held, frames_text)
+    section["offsets_fixed_by_posture"] = by_posture
+    if section["max_deviation_deg"] > 3 * section["sigma_deg"]:
+        warnings.append(
+            f"the subject was not in the stated reference posture at {where}: "
+            f"{section['max_deviation_dof']} is {section['max_deviation_deg']:.1f}° from it "
+            f"(σ {section['sigma_deg']:g}°); check the frames (--reference-frames) or the posture")
+    return section
 
 
 def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
@@ -573,25 +327,12 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     ref_rows = None
     if posture is not None:
         ref_rows = np.array([0]) if median else np.searchsorted(frames, ref_frames)
-        ref_where = "the median posture" if median else f"frame(s) {_names([str(f) for f in ref_frames])}"
+        ref_where = "the median posture" if median else f"frame(s) {name_list([str(f) for f in ref_frames])}"
         pb = pb._replace(posture=posture_terms(sk, posture, K, ref_rows))
         say(f"reference posture at {ref_where}: {len(posture.values)} DOF(s) held near their "
             f"stated values, {len(posture.level)} direction(s) level")
     theta0 = np.concatenate([np.full(model.n_scales, s_uniform), (marker_set.offsets * s_uniform).ravel()])
-    solve = solve_joint_ipopt if opts.solver == "ipopt" else solve_joint
-    first = {"max_iter": min(15, opts.max_iter)} | ({} if opts.solver == "ipopt" else {"tol": 1e-4})
-    # a short first solve; then frames stuck in a local minimum (an arm folded the wrong way) are
-    # re-seeded on the geometry found so far, from the frames that fit; then the full solve
-    sol = solve(model, pb, q0, theta0, **first)
-    for _round in range(2):
-        sk_now = model.scaled_skeleton(sol.theta[:model.n_scales])
-        off_now = sol.theta[model.n_scales:].reshape(M, 3)
-        q_new, improved = reseed_frames(sk_now, marker_set.joints, off_now, W, Y, sol.q, retry_rms=3 * opts.noise)
-        if improved.size == 0:
-            break
-        say(f"re-seeded {improved.size} frame(s) stuck in a local minimum")
-        sol = solve(model, pb, q_new, sol.theta, **first)
-    sol = solve(model, pb, sol.q, sol.theta, max_iter=opts.max_iter)
+    sol = _solve_with_reseeding(model, pb, q0, theta0, W, Y, opts, say)
     say(f"{opts.solver}: {sol.status} after {sol.iterations} iterations, {sol.seconds:.1f} s")
     if not sol.converged:
         warnings.append(f"the solver stopped without converging ({sol.status}); the result may be poor")
@@ -606,65 +347,25 @@ def calibrate(trajectories: Trajectories, marker_set: MarkerSet, *,
     subject_ms = MarkerSet(subject, tuple(
         MarkerSpec(m.name, m.joint, tuple(o), m.weight) for m, o in zip(marker_set.markers, offsets)))
 
-    # residuals at the frames used
-    x = model.marker_positions(q, scale, offsets)
-    err = np.linalg.norm(x - Y, axis=-1)  # (K, M) NaN at gaps
-    with quiet_nan():
-        per_marker = np.sqrt(np.nanmean(err ** 2, axis=0))
-        per_frame = np.sqrt(np.nanmean(err ** 2, axis=1))
-        rms = float(np.sqrt(np.nanmean(err[vis] ** 2)))
-
-    sd = _identifiability(model, pb, W, q, scale, offsets, rms, unseen, static, opts, ref_rows)
+    err, per_marker, per_frame, rms = _residuals(model, q, scale, offsets, Y, vis)
+    sd = identifiability(model, pb, W, q, scale, offsets, rms, unseen, static, opts, ref_rows)
     und_len, und_off, by_posture = sd.undetermined_lengths, sd.undetermined_offsets, sd.fixed_by_posture
 
-    structural = _structural_gaps(sk, marker_set, vis.any(axis=0))
-    still = _still_joints(sk, q, opts.still_tol_deg)
-    warnings.extend(_determination_warnings(static, still, und_len, und_off, opts))
+    structural = structural_gaps(sk, marker_set, vis.any(axis=0))
+    still = still_joints(sk, q, opts.still_tol_deg)
+    warnings.extend(determination_warnings(static, still, und_len, und_off, opts))
     posture_section = None
     if ref_rows is not None:
-        posture_section = posture_report(sk, posture, q[ref_rows],
-                                         "median posture" if median else [int(f) for f in ref_frames])
-        posture_section["offsets_fixed_by_posture"] = by_posture
-        if posture_section["max_deviation_deg"] > 3 * posture_section["sigma_deg"]:
-            warnings.append(
-                f"the subject was not in the stated reference posture at {ref_where}: "
-                f"{posture_section['max_deviation_dof']} is {posture_section['max_deviation_deg']:.1f}° from it "
-                f"(σ {posture_section['sigma_deg']:g}°); check the frames (--reference-frames) or the posture")
+        posture_section = _posture_section(sk, posture, q[ref_rows], ref_where, by_posture, warnings,
+                                           "median posture" if median else [int(f) for f in ref_frames])
     warnings.extend(structural)
 
-    report = _report(trajectories, model, subject, opts, sol, static, median, frames, s_uniform, source,
+    report = calibration_report(trajectories, model, subject, opts, sol, static, median, frames, s_uniform, source,
                      present, ignored, absent, scale, offsets, prior_offsets, sd, err, rms, per_marker,
                      per_frame, still, posture_section, warnings, K)
     say(f"calibration residual RMS {1e3 * rms:.1f} mm; {len(und_len)} length(s), {len(und_off)} offset(s) "
         "undetermined")
     return CalibrationResult(subject, subject_ms, report, warnings, q, frames, body_scales)
-
-
-# --- helpers for the report ---------------------------------------------------------------------
-def _names(items: Sequence[str], limit: int = 12) -> str:
-    """A readable list: the first ``limit`` names, then how many in all."""
-    items = list(items)
-    if not items:
-        return "none"
-    if len(items) <= limit:
-        return ", ".join(items)
-    return ", ".join(items[:limit]) + f", … ({len(items)} in all)"
-
-
-def _finite_mm(v: float) -> float | None:
-    v = float(v)
-    return 1e3 * v if math.isfinite(v) and v < 1e3 else None
-
-
-def _options_dict(opts: CalibrationOptions) -> dict:
-    out = {}
-    for k in ("n_frames", "static", "height", "template_height", "noise", "offset_prior", "scale_prior", "scale_bounds",
-              "offset_bound", "symmetry", "chain_prior", "spine_coupling", "pose_prior", "undetermined_tol", "still_tol_deg", "max_iter",
-              "solver", "initial_poses"):
-        v = getattr(opts, k)
-        out[k] = list(v) if isinstance(v, tuple) else v
-    out["frames"] = None if opts.frames is None else [int(f) for f in opts.frames]
-    return out
 
 
 def _template_height(marker_set: MarkerSet) -> float:
@@ -673,53 +374,3 @@ def _template_height(marker_set: MarkerSet) -> float:
     return float(np.ptp(x[:, 2])) if len(x) else 1.0
 
 
-def _structural_gaps(sk: Skeleton, ms: MarkerSet, seen: np.ndarray) -> list[str]:
-    """Warnings from counting markers: segments and DOFs no seen marker can inform."""
-    count = np.bincount(ms.joints[seen], minlength=sk.n_joints)
-    below = sk.ancestors[:, :].T.astype(int) @ count  # markers on each joint's subtree
-    out = []
-    blind_dofs = [sk.joint_names[j] for j in range(sk.n_joints) if sk.joint_dofs[j] and below[j] == 0]
-    if blind_dofs:
-        out.append(f"no marker on or beyond joint(s) {', '.join(blind_dofs)}: their DOFs and the lengths of "
-                   "the segments that end there are not observed (kept at the prior / zero)")
-    return out
-
-
-# --- writing the subject -------------------------------------------------------------------------
-def subject_rig_dict(result: CalibrationResult, *, sites=(), description: str = "",
-                     meta: dict | None = None, template_meta: dict | None = None) -> dict:
-    """The subject as a rig JSON structure (:func:`mocap.rigs.rig_to_dict`), sites scaled with their bodies.
-
-    The calibration's residuals, scales and warnings go in ``meta["calibration"]``.
-    """
-    sk = result.skeleton
-    scaled_sites = tuple(Site(s.name, s.joint, tuple(np.asarray(s.offset, float) *
-                                                    result.body_scales[sk.joint_index(s.joint)]))
-                         for s in sites)
-    rep = result.report
-    calib = {
-        "residual_rms_mm": rep["residuals"]["rms_mm"],
-        "residual_max_mm": rep["residuals"]["max_mm"],
-        "per_marker_rms_mm": rep["residuals"]["per_marker_rms_mm"],
-        "uniform_scale": rep["uniform_scale"],
-        "scales": rep["scales"],
-        "static": rep["static"],
-        "frames_used": rep["frames_used"],
-        "undetermined": rep["undetermined"],
-        "warnings": list(result.warnings),
-    }
-    m = dict(meta or {})
-    m["calibration"] = calib
-    d = rig_to_dict(sk, result.marker_set, scaled_sites, description=description or
-                    f"{sk.name} calibrated by retarget calibrate", meta=m)
-    for key in ("rest_pose", "forward", "calibration_postures", "calibration_posture"):
-        if template_meta and template_meta.get(key):
-            d[key] = template_meta[key]
-    return d
-
-
-def save_subject(result: CalibrationResult, path, *, sites=(), description: str = "", meta: dict | None = None,
-                 template_meta: dict | None = None) -> None:
-    """Write the subject rig JSON atomically (loadable by :func:`mocap.rigs.rig_from_file`)."""
-    d = subject_rig_dict(result, sites=sites, description=description, meta=meta, template_meta=template_meta)
-    atomic_write_text(path, json.dumps(d, indent=1, allow_nan=False) + "\n")

@@ -42,7 +42,6 @@ from __future__ import annotations
 
 import math
 import time
-from pathlib import Path
 
 import numpy as np
 
@@ -51,16 +50,13 @@ from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.markers import MarkerSet, Trajectories
 from mocap.motion import Motion
 from retarget import metrics
-from retarget.ik import codegen, symbolic
 from retarget.ik.initial_pose import rigid_fit, root_dofs_from_transform
+from retarget.ik.lm_kernel import LMKernel
 from retarget.ik.matching import match_marker_names
 from retarget.ik.nlp import NLPKernel
 from retarget.ik.options import IKOptions
 from retarget.ik.result import FrameSolution, IKResult
 from retarget.ik.status import (
-    CONVERGED,
-    MAX_ITERATIONS,
-    STALLED,
     STATUS_NAMES,
     TOO_FEW_MARKERS,
 )
@@ -84,147 +80,6 @@ _EDGE_FRAMES = 10.0
 #: Largest difference (rad or m) between the forward and the backward pass that is averaged.
 _PASS_AGREEMENT = 0.2
 
-
-
-# --- the solver -------------------------------------------------------------------------------------
-
-_FUNCTION_CACHE: dict[tuple, codegen.CompiledFunctions] = {}
-
-
-def _lm_functions(marker_set: MarkerSet, options: IKOptions, log) -> codegen.CompiledFunctions:
-    key = codegen.structure_key(marker_set, "lm")
-    cache_key = (key, options.compile, options.cache_dir)
-    if cache_key not in _FUNCTION_CACHE:
-        def build() -> list:
-            return [symbolic.ik_step_function(marker_set), symbolic.ik_cost_function(marker_set)]
-
-        directory = None if options.cache_dir is None else Path(options.cache_dir)
-        _FUNCTION_CACHE[cache_key] = codegen.compile_functions(build, key, names=["ik_step", "ik_cost"],
-                                                                compile=options.compile, directory=directory,
-                                                                log=log)
-    return _FUNCTION_CACHE[cache_key]
-
-
-class _Slot:
-    """One point of the LM iteration: its pose ``q`` and what ``ik_step`` computed there."""
-
-    def __init__(self, D: int):
-        self.q = np.zeros(D)
-        self.cost = np.zeros(1)
-        self.q_trial = np.zeros(D)
-        self.predicted = np.zeros(1)
-        self.gradient_norm = np.zeros(1)
-        self.decrement = np.zeros(1)
-        self.step_norm = np.zeros(1)
-        self.step = None  # the bound evaluation of ik_step at self.q
-
-
-class _LMKernel:
-    """The per-frame Levenberg–Marquardt loop over buffer-bound compiled functions.
-
-    All arrays are allocated once and bound to the CasADi buffers; a frame only copies its targets,
-    weights and previous pose in. Two slots take turns: ``ik_step`` is evaluated at the trial point
-    straight away, which gives both its cost (accept or reject) and, when it is accepted — nearly
-    always, from a warm start — the next step, so an iteration is one call of compiled code.
-    """
-
-    def __init__(self, marker_set: MarkerSet, options: IKOptions, log=None):
-        sk = marker_set.skeleton
-        D, M = sk.n_dofs, marker_set.n_markers
-        cf = _lm_functions(marker_set, options, log)
-        self.compiled = cf
-        self.options = options
-        self.targets = np.zeros((M, 3))  # C order (M, 3) == CasADi (3, M)
-        self.weights = np.zeros(M)
-        self.q_prev = np.zeros(D)
-        self.damping = np.zeros(1)  # set per frame
-        self.loss = np.array([float(symbolic.loss_code(options.loss))])
-        self.scale = np.array([options.robust_scale])
-        self.mu = np.array([1e-3])
-        self.mu0 = 1e-3  # initial Marquardt damping; larger for a cold start
-        self.lower = np.ascontiguousarray(sk.lower, dtype=float)
-        self.upper = np.ascontiguousarray(sk.upper, dtype=float)
-        self.joint_offsets = np.ascontiguousarray(sk.offsets, dtype=float)
-        self.marker_offsets = np.ascontiguousarray(marker_set.offsets, dtype=float)
-        self.q = np.zeros(D)  # the start on entry, the solution on exit
-        self.c_cost = np.zeros(1)
-        self.distances = np.zeros(M)
-        step, cost = cf.functions["ik_step"], cf.functions["ik_cost"]
-        self._buffers = []  # keep the buffers (which hold raw pointers into the arrays) alive
-
-        def bind(fn, args, results):
-            buf, ev = fn.buffer()
-            for i, arr in enumerate(args):
-                buf.set_arg(i, memoryview(arr))
-            for i, arr in enumerate(results):
-                buf.set_res(i, memoryview(arr))
-            self._buffers.append(buf)
-            return ev
-
-        common = [self.targets, self.weights, self.q_prev, self.damping, self.loss, self.scale]
-        geometry = [self.joint_offsets, self.marker_offsets]
-        self._slots = (_Slot(D), _Slot(D))
-        for slot in self._slots:
-            slot.step = bind(step, [slot.q, *common, self.mu, self.lower, self.upper, *geometry],
-                             [slot.cost, slot.q_trial, slot.predicted, slot.gradient_norm, slot.decrement,
-                              slot.step_norm])
-        self._cost_here = bind(cost, [self.q, *common, *geometry], [self.c_cost, self.distances])
-
-    def final_distances(self) -> np.ndarray:
-        """Marker distances ``(M,)`` at ``self.q`` (metres)."""
-        self._cost_here()
-        return self.distances
-
-    def run(self) -> tuple[int, int]:
-        """Minimise from ``self.q`` (the start) in place; returns ``(iterations, status)``."""
-        o = self.options
-        mu = self.mu
-        cur, nxt = self._slots
-        cur.q[:] = self.q
-        mu[0] = self.mu0
-        nu = 2.0
-        status = MAX_ITERATIONS
-        floor = o.abs_tolerance * float(self.weights.sum())
-        rel, step_tol, max_it = o.rel_tolerance, o.step_tolerance, o.max_iterations
-        cur.step()
-        it = 1
-        while True:
-            f = cur.cost[0]
-            enough = max(rel * f, floor)
-            if cur.gradient_norm[0] <= 1e-15 or 0.5 * cur.decrement[0] <= enough:
-                status = CONVERGED
-                break
-            if it >= max_it:
-                break
-            predicted = cur.predicted[0]
-            if predicted > 0.0:
-                nxt.q[:] = cur.q_trial
-                nxt.step()  # the cost at the trial point, and the step from there
-                it += 1
-                decrease = f - nxt.cost[0]
-            else:  # the clip into the bounds spoilt the step: shorten it
-                decrease = -1.0
-            if decrease >= 0.0:
-                cur, nxt = nxt, cur  # (nxt now holds the step just taken)
-                if nxt.step_norm[0] <= step_tol or decrease <= enough:
-                    status = CONVERGED
-                    break
-                # Nielsen's update: shrink μ when the model predicted the decrease well, grow it when not
-                rho = decrease / predicted
-                mu[0] = max(mu[0] * max(1 / 3, 1 - (2 * rho - 1) ** 3), 1e-9)
-                nu = 2.0
-            else:
-                mu[0] *= nu
-                nu *= 2.0
-                if mu[0] > 1e10:
-                    status = STALLED
-                    break
-                if it >= max_it:
-                    break
-                cur.step()  # the same point, a shorter step
-                it += 1
-        self.q[:] = cur.q
-        return it, status
 
 
 class MarkerIK:
@@ -251,7 +106,7 @@ class MarkerIK:
             raise SpecificationError(f"a marker set needs at least 3 markers for IK, got {marker_set.n_markers}")
         t0 = time.perf_counter()
         if self.options.method == "lm":
-            self._kernel = _LMKernel(marker_set, self.options, log)
+            self._kernel = LMKernel(marker_set, self.options, log)
             cf = self._kernel.compiled
             self.solver_info = {"method": "lm", "compiled": cf.compiled,
                                 "library": None if cf.library is None else str(cf.library),
@@ -327,7 +182,7 @@ class MarkerIK:
 
     def _new_kernel(self):
         if self.options.method == "lm":
-            return _LMKernel(self.marker_set, self.options)
+            return LMKernel(self.marker_set, self.options)
         return NLPKernel(self.marker_set, self.options)
 
     def _pass(self, k, frames: np.ndarray, targets: np.ndarray, W: np.ndarray, usable: np.ndarray,
