@@ -15,7 +15,7 @@ from render.joint_tree import JointTree
 from render.views import SkeletonStyle, SkeletonView
 
 __all__ = ["skeleton_view", "joint_tree", "panel_from_motion", "panel_from_trajectories", "resample_nearest",
-           "report_rms"]
+           "report_rms", "report_rms_threshold", "REPORT_RMS_KEYS"]
 
 
 def skeleton_view(skeleton: Any, style: SkeletonStyle | None = None) -> SkeletonView:
@@ -67,20 +67,37 @@ def panel_from_trajectories(trajectories: Any, *, title: str = "") -> Panel:
     return Panel(title, markers=trajectories.positions)
 
 
+#: Keys of per-frame marker RMS lists (millimetres) in the project's reports: ``retarget fit`` writes
+#: ``marker_rms_mm``, calibration reports ``residuals.per_frame_rms_mm``.
+REPORT_RMS_KEYS = ("marker_rms_mm", "per_frame_rms_mm")
+
+
 def report_rms(report: dict) -> np.ndarray | None:
     """Per-frame marker RMS ``(F,)`` metres from a fit or calibration report (JSON as a dict).
 
-    Looks for a ``per_frame_rms_mm`` list anywhere in the report (``report["residuals"]
-    ["per_frame_rms_mm"]`` in calibration reports); null entries become NaN. None if there is none.
+    Takes the first list found under one of :data:`REPORT_RMS_KEYS`, breadth first (a fit report's
+    top-level ``marker_rms_mm``; a calibration report's ``residuals.per_frame_rms_mm``); a key whose
+    value is not a list (``marker_rms_mm`` as a summary object or a number, in other reports) is
+    skipped. Null entries become NaN. None if there is no such list.
     """
-    stack = [report]
-    while stack:
-        node = stack.pop()
+    queue = [report]
+    while queue:
+        node = queue.pop(0)
         if isinstance(node, dict):
-            if isinstance(node.get("per_frame_rms_mm"), list):
-                vals = [np.nan if v is None else float(v) for v in node["per_frame_rms_mm"]]
-                return np.asarray(vals) / 1000.0
-            stack.extend(node.values())
+            for key in REPORT_RMS_KEYS:
+                vals = node.get(key)
+                if isinstance(vals, list) and all(v is None or isinstance(v, (int, float)) for v in vals):
+                    return np.array([np.nan if v is None else float(v) for v in vals]) / 1000.0
+            queue.extend(v for v in node.values() if isinstance(v, (dict, list)))
         elif isinstance(node, list):
-            stack.extend(v for v in node if isinstance(v, (dict, list)))
+            queue.extend(v for v in node if isinstance(v, (dict, list)))
+    return None
+
+
+def report_rms_threshold(report: dict) -> float | None:
+    """The fit's RMS threshold in metres (``thresholds.rms_mm`` of a fit report), or None."""
+    thresholds = report.get("thresholds") if isinstance(report, dict) else None
+    value = thresholds.get("rms_mm") if isinstance(thresholds, dict) else None
+    if isinstance(value, (int, float)) and np.isfinite(value) and value > 0:
+        return float(value) / 1000.0
     return None

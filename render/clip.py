@@ -21,6 +21,7 @@ from render.follow import follow_poses, framing_distance, smooth_path
 from render.gl import Renderer, View
 from render.hud import draw_text, hud_lines
 from render.light import DirectionalLight
+from render.residual_strip import StripBox, draw_residual_strip
 from render.scene import Group
 from render.views import MarkerStyle, MarkerView, SkeletonStyle, SkeletonView, TrailView
 
@@ -45,7 +46,9 @@ class Panel:
     world_T_joint : (F, J, 4, 4) metres, with ``parents`` (J,) int (-1 = root, parents first)
     markers : (F, M, 3) measured markers, metres, NaN where missing
     model_markers : (F, M, 3) where the fitted model puts the same markers (residual lines, colours)
-    rms : (F,) metres, a per-frame marker RMS to show in the HUD instead of the one computed here
+    rms : (F,) metres, a per-frame marker RMS (e.g. from a fit report) to show in the HUD and the
+        residual strip instead of the one computed from the model markers; NaN where unknown
+    rms_threshold : metres, drawn as a dashed line in the residual strip (the fit's threshold)
     trail_joints : joints whose paths are drawn as fading trails
     """
 
@@ -55,6 +58,7 @@ class Panel:
     markers: np.ndarray | None = None
     model_markers: np.ndarray | None = None
     rms: np.ndarray | None = None
+    rms_threshold: float | None = None
     skeleton_style: SkeletonStyle = field(default_factory=SkeletonStyle)
     marker_style: MarkerStyle = field(default_factory=MarkerStyle)
     trail_joints: tuple[int, ...] = ()
@@ -81,10 +85,15 @@ class Panel:
             if m is None or mm.shape != m.shape:
                 raise ValueError(f"Panel.model_markers must have the shape of markers {None if m is None else m.shape}")
             object.__setattr__(self, "model_markers", mm)
-        if self.rms is not None:
-            object.__setattr__(self, "rms", _frozen(self.rms, (), "rms"))
         if w is None and m is None:
             raise ValueError("Panel: give world_T_joint (with parents) or markers, or both")
+        if self.rms is not None:
+            rms = _frozen(self.rms, (), "rms")
+            if len(rms) != self.n_frames:  # values of another clip would label the wrong frames
+                raise ValueError(f"Panel.rms has {len(rms)} values, the panel {self.n_frames} frames")
+            object.__setattr__(self, "rms", rms)
+        if self.rms_threshold is not None and not (np.isfinite(self.rms_threshold) and self.rms_threshold > 0):
+            raise ValueError(f"Panel.rms_threshold must be positive metres, got {self.rms_threshold}")
 
     @property
     def n_frames(self) -> int:
@@ -124,6 +133,7 @@ class ClipSpec:
     elevation: float = np.radians(12.0)
     distance: float | None = None  # None: frame the subject
     hud: bool = True
+    residual_strip: bool = True  # with the HUD, when a panel has per-frame RMS values
     clip_name: str = ""
     trail_length: int = 45
 
@@ -251,16 +261,38 @@ class ClipRenderer:
                           scale=max(0.45, h / 1000.0))
         if not self.spec.hud:
             return
-        rms = next((r[min(f, len(r) - 1)] for r in self._rms if r is not None), None)
+        k = next((k for k, r in enumerate(self._rms) if r is not None), None)
+        rms = None if k is None else self._rms[k]
         lines = hud_lines(clip=self.spec.clip_name or "clip", frame=f, n_frames=self.n_source_frames,
-                          time=f / self.rate, rms=rms)
+                          time=f / self.rate, rms=None if rms is None else rms[min(f, len(rms) - 1)])
         scale = max(0.4, h / 1300.0)
         draw_text(image, lines, origin=(12, h - int(len(lines) * 34 * scale) - 14), scale=scale)
+        if k is not None and rms is not None and self.spec.residual_strip and len(rms) > 1:
+            sw, sh = int(0.42 * pw), max(24, int(0.12 * h))
+            box = StripBox(k * pw + pw - sw - 12, h - sh - 12, sw, sh)
+            draw_residual_strip(image, rms, f, box, threshold=self.scenes[k].panel.rms_threshold)
+
+    def output_frames(self, first: int = 0, last: int | None = None) -> range:
+        """The output frames (for :func:`render_video`) showing source frames ``first..last`` (inclusive,
+        at ``rate``; ``last`` None = the end): a short preview of a long clip, with the HUD still
+        numbering frames and times from the start of the clip."""
+        n = self.n_source_frames
+        last = n - 1 if last is None else last
+        if not 0 <= first <= last < n:
+            raise RenderError(f"frame range {first}..{last}: the clip has source frames 0..{n - 1}")
+        start = int(np.ceil(first / self.rate * self.spec.fps - 1e-9))
+        stop = int(np.floor(last / self.rate * self.spec.fps + 1e-9)) + 1
+        stop = min(stop, self.n_frames)
+        if stop <= start:
+            raise RenderError(f"frame range {first}..{last} lasts less than one video frame at {self.spec.fps:g} fps")
+        return range(start, stop)
 
 
 def render_video(clip: ClipRenderer, path: str | Path, *, frames: Sequence[int] | None = None,
-                 progress: Callable[[int], None] | None = None) -> int:
-    """Render ``frames`` (default all) of ``clip`` into an MP4 at ``clip.spec.fps``; returns the count.
+                 codec: str | None = None, progress: Callable[[int], None] | None = None) -> int:
+    """Render ``frames`` (default all; :meth:`ClipRenderer.output_frames` for a range) of ``clip`` into
+    a video at ``clip.spec.fps``; returns the count. The format follows the extension (``.mp4`` H.264,
+    ``.webm`` VP9) or ``codec`` (:func:`render.video_format.video_format`).
 
     Rendering, read-back and HUD go into the writer's own buffers (no copies) while the previous
     frame encodes in the writer's encoder process. ``progress(n)`` is called after each frame.
@@ -269,7 +301,7 @@ def render_video(clip: ClipRenderer, path: str | Path, *, frames: Sequence[int] 
 
     spec = clip.spec
     indices = range(clip.n_frames) if frames is None else frames
-    with VideoWriter(path, spec.fps, (spec.width, spec.height)) as writer:
+    with VideoWriter(path, spec.fps, (spec.width, spec.height), codec=codec) as writer:
         for i in indices:
             buf = writer.buffer()
             clip.render(i, out=buf)

@@ -1,13 +1,16 @@
-"""The encoder process of :class:`render.encoder.ProcessEncoder`: ``python -m render.encode_worker``.
+"""The encoder process of :class:`render.encoder.ProcessEncoder`: ``python -m render.encode_worker JOB``.
 
-Arguments: output path, fourcc, fps, width, height, then the names of the shared-memory frames.
-Reads buffer indices (int32, -1 to finish) on stdin; writes ``opened 1|0``, ``free K``,
-``closed N`` or ``error TEXT`` lines on its own copy of stdout (the real stdout is pointed at stderr,
-so that nothing a library prints can garble the protocol).
+``JOB`` is JSON: output ``path``, ``format`` (a :class:`render.video_format.VideoFormat` as a dict),
+``fps``, ``width``, ``height`` and the names of the shared-memory ``buffers``. Reads buffer indices
+(int32, -1 to finish) on stdin; writes ``opened 1|0``, ``free K``, ``closed N`` or
+``error ERRNO TEXT`` lines (ERRNO 0 when the error is not an OS error) on its own copy of stdout
+(the real stdout is pointed at stderr, so that nothing a library prints can garble the protocol).
 """
 
 from __future__ import annotations
 
+import contextlib
+import json
 import os
 import sys
 from multiprocessing import shared_memory
@@ -15,60 +18,78 @@ from multiprocessing import shared_memory
 import numpy as np
 
 from render.encoder import INDEX
+from render.frame_sink import FrameSink, open_sink
+from render.video_format import VideoFormat
+
+
+def _format(d: dict) -> VideoFormat:
+    d = dict(d)
+    for key in ("options", "container_options"):
+        d[key] = tuple(tuple(kv) for kv in d[key])
+    return VideoFormat(**d)
+
+
+def _encode(stdin, frames: list[np.ndarray], sink: FrameSink, say) -> int:
+    """Encode every index received until -1 (or the parent goes away); returns the count."""
+    n = 0
+    while True:
+        data = stdin.read(INDEX.size)
+        if len(data) < INDEX.size:
+            return n  # the parent went away
+        (k,) = INDEX.unpack(data)
+        if k < 0:
+            return n
+        sink.write(frames[k])
+        n += 1
+        say(f"free {k}")
 
 
 def _main(argv: list[str]) -> int:
-    """The encoder process: attach the buffers, open the writer, encode every index received."""
+    """The encoder process: attach the buffers, open the encoder, encode every index received."""
     from multiprocessing import resource_tracker
 
-    import cv2
-
-    path, fourcc, fps, w, h, *names = argv
-    w, h = int(w), int(h)
+    job = json.loads(argv[0])
+    w, h = int(job["width"]), int(job["height"])
     out = os.fdopen(os.dup(1), "w", encoding="utf-8")  # the protocol's channel...
     os.dup2(2, 1)  # ...and whatever else writes to stdout goes to stderr
     sys.stdout = sys.stderr
-    stdin = sys.stdin.buffer
 
     def say(text: str) -> None:
-        out.write(text + "\n")
+        out.write(text.replace("\n", " ") + "\n")
         out.flush()
 
     shms = []
+    opened = False
+    sink = None
     try:
-        for name in names:
+        for name in job["buffers"]:
             shm = shared_memory.SharedMemory(name=name)
             # the parent owns the segments and unlinks them: keep this process's tracker off them
             resource_tracker.unregister(shm._name, "shared_memory")  # noqa: SLF001
             shms.append(shm)
         frames = [np.ndarray((h, w, 3), np.uint8, buffer=s.buf) for s in shms]
-        writer = cv2.VideoWriter(path, cv2.VideoWriter_fourcc(*fourcc), float(fps), (w, h))
-        say(f"opened {int(writer.isOpened())}")
-        if not writer.isOpened():
-            return 1
-        bgr = np.empty((h, w, 3), np.uint8)
-        n = 0
-        while True:
-            data = stdin.read(INDEX.size)
-            if len(data) < INDEX.size:
-                break  # the parent went away
-            (k,) = INDEX.unpack(data)
-            if k < 0:
-                break
-            cv2.cvtColor(frames[k], cv2.COLOR_RGB2BGR, dst=bgr)
-            writer.write(bgr)
-            n += 1
-            say(f"free {k}")
-        writer.release()
+        sink = open_sink(job["path"], _format(job["format"]), float(job["fps"]), (w, h))
+        opened = True
+        say("opened 1")
+        n = _encode(sys.stdin.buffer, frames, sink, say)
+        sink, closing = None, sink
+        closing.close()
         del frames
         say(f"closed {n}")
         return 0
     except Exception as exc:  # reported to the renderer, which raises it as a VideoError
-        say(f"error {type(exc).__name__}: {exc}".replace("\n", " "))
+        if sink is not None:
+            sink.abort()
+        if not opened:
+            say("opened 0")
+        errno = exc.errno if isinstance(exc, OSError) and isinstance(exc.errno, int) else 0
+        say(f"error {errno} {type(exc).__name__}: {exc}")
         return 1
     finally:
+        frames = []
         for s in shms:
-            s.close()
+            with contextlib.suppress(BufferError):  # a view survives in a traceback: exiting frees it
+                s.close()
 
 
 if __name__ == "__main__":

@@ -3,51 +3,75 @@
 moderngl holds the GIL while llvmpipe renders and while it reads pixels back, so an encoder *thread*
 in the rendering process stalls whenever the renderer waits for the rasteriser. An encoder process
 does not: the renderer reads each frame straight into a shared-memory buffer (no copy), writes its
-index to the encoder's stdin, and reads it back from the encoder's stdout once OpenCV has encoded it.
+index to the encoder's stdin, and reads it back from the encoder's stdout once it is encoded.
 
 The process is ``python -m render.encode_worker`` started with :mod:`subprocess` (not
-:mod:`multiprocessing`, whose "spawn" would re-run the user's main script in the child).
+:mod:`multiprocessing`, whose "spawn" would re-run the user's main script in the child). The buffers
+(:class:`render.frame_buffers.FrameBuffers`) belong to this process and are unlinked whatever happens.
 """
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import os
 import struct
 import subprocess
 import sys
-from multiprocessing import shared_memory
 from pathlib import Path
 
 import numpy as np
 
-__all__ = ["ProcessEncoder", "INDEX"]
+from render.frame_buffers import FrameBuffers
+from render.video_format import VideoFormat
+
+__all__ = ["ProcessEncoder", "EncoderFailure", "INDEX"]
 
 INDEX = struct.Struct("<i")  # parent -> child: a buffer index, or -1 to finish
 
 
-class ProcessEncoder:
-    """``buffers`` shared ``(h, w, 3) uint8`` RGB frames and a process encoding them to ``path``."""
+@dataclasses.dataclass(frozen=True)
+class EncoderFailure:
+    """What went wrong in the encoder: a message and, for OS errors (ENOSPC, EIO), their errno."""
 
-    def __init__(self, path: str, fourcc: str, fps: float, size: tuple[int, int], buffers: int = 4) -> None:
+    message: str
+    errno: int | None = None
+
+    def __str__(self) -> str:
+        return self.message
+
+
+class ProcessEncoder:
+    """``buffers`` shared RGB frames and a process encoding them to ``path`` in format ``fmt``."""
+
+    def __init__(self, path: str, fmt: VideoFormat, fps: float, size: tuple[int, int], buffers: int = 4) -> None:
         w, h = size
-        self._shms = [shared_memory.SharedMemory(create=True, size=w * h * 3) for _ in range(buffers)]
-        self.frames = [np.ndarray((h, w, 3), np.uint8, buffer=s.buf) for s in self._shms]
+        self._buffers = FrameBuffers(buffers, w, h)
+        self.frames: list[np.ndarray] = self._buffers.frames
+        self.error: EncoderFailure | None = None
+        self._free = list(range(buffers))
         env = dict(os.environ)
         root = str(Path(__file__).resolve().parents[1])  # so that the child finds this very package
         env["PYTHONPATH"] = root + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
-        args = [sys.executable, "-m", "render.encode_worker", path, fourcc, repr(float(fps)), str(w), str(h),
-                *[s.name for s in self._shms]]
-        self._proc = subprocess.Popen(args, stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
-        self._free = list(range(buffers))
-        self.error: str | None = None
+        job = {"path": path, "format": dataclasses.asdict(fmt), "fps": float(fps), "width": w, "height": h,
+               "buffers": self._buffers.names}
+        try:
+            self._proc = subprocess.Popen([sys.executable, "-m", "render.encode_worker", json.dumps(job)],
+                                          stdin=subprocess.PIPE, stdout=subprocess.PIPE, env=env)
+        except BaseException:
+            self._buffers.release()
+            raise
         self.opened = self._expect("opened") == "1"
+        if not self.opened and self.error is None:
+            self._expect("closed")  # the reason follows as an error line
 
     def _expect(self, kind: str) -> str | None:
         """Read messages until one of ``kind``; buffers freed meanwhile are kept. None after an error."""
+        assert self._proc.stdout is not None
         while True:
             line = self._proc.stdout.readline().decode("utf-8", "replace").strip()
             if not line:
-                self.error = self.error or f"the encoder process ended (exit code {self._proc.poll()})"
+                self.error = self.error or EncoderFailure(f"the encoder process ended (exit code {self._proc.poll()})")
                 return None
             word, _, rest = line.partition(" ")
             if word == "free":
@@ -55,7 +79,8 @@ class ProcessEncoder:
                 if kind == "free":
                     return rest
             elif word == "error":
-                self.error = rest
+                code, _, text = rest.partition(" ")
+                self.error = EncoderFailure(text, int(code) or None)
                 return None
             elif word == kind:
                 return rest
@@ -67,35 +92,38 @@ class ProcessEncoder:
         return self._free.pop()
 
     def submit(self, index: int) -> None:
+        assert self._proc.stdin is not None
         try:
             self._proc.stdin.write(INDEX.pack(index))
             self._proc.stdin.flush()
         except OSError:
-            self.error = self.error or "the encoder process ended early"
+            if self._expect("closed") is None and self.error is None:  # the child's own message, if any
+                self.error = EncoderFailure("the encoder process ended early")
 
-    def close(self) -> int | None:
-        """Finish encoding; the number of frames written, or None after an error."""
+    def close(self, *, abort: bool = False) -> int | None:
+        """Finish encoding (or, with ``abort``, stop the process); frames written, None after an error.
+
+        The shared memory is released on every path, even if waiting for the process is interrupted.
+        """
         n = None
-        if self.error is None and self._proc.poll() is None:
-            self.submit(-1)
-            done = self._expect("closed")
-            n = None if done is None else int(done)
-        for pipe in (self._proc.stdin, self._proc.stdout):
-            try:
-                pipe.close()
-            except OSError:
-                pass
         try:
-            self._proc.wait(timeout=30)
-        except subprocess.TimeoutExpired:
-            self._proc.kill()
-            self._proc.wait()
-        self.frames = []
-        for s in self._shms:
+            if not abort and self.error is None and self._proc.poll() is None:
+                self.submit(-1)
+                done = self._expect("closed")
+                n = None if done is None else int(done)
+            elif self._proc.poll() is None:
+                self._proc.kill()
+            for pipe in (self._proc.stdin, self._proc.stdout):
+                try:
+                    pipe.close()
+                except OSError:
+                    pass
             try:
-                s.close()
-            except BufferError:  # a view of the buffer is still held; the segment is unlinked anyway
-                pass
-            s.unlink()
-        self._shms = []
+                self._proc.wait(timeout=30)
+            except subprocess.TimeoutExpired:
+                self._proc.kill()
+                self._proc.wait()
+        finally:
+            self.frames = []
+            self._buffers.release()
         return n

@@ -1,11 +1,15 @@
-"""Writing frames: MP4 video through OpenCV, PNG stills, contact sheets.
+"""Writing preview videos: H.264 MP4 or VP9 WebM through PyAV, checked before they appear.
 
-OpenCV's pip wheels encode MPEG-4 part 2 (fourcc ``mp4v``), not H.264; frames are encoded in a
-separate process (:mod:`render.encoder`). ``cv2.VideoWriter`` silently
-drops frames whose size differs from the one it was opened with, and fails quietly if the codec is
-missing, so :class:`VideoWriter` checks both and raises :class:`~render.errors.VideoError`.
-Outputs are written to a temporary file beside the target and renamed when complete
-(:func:`mocap.atomic.atomic_path`).
+The format follows the extension (:func:`render.video_format.video_format`): ``.mp4`` is H.264
+(``yuv420p``, index at the front: it plays in every browser), ``.webm`` is VP9, and ``mp4v`` through
+OpenCV remains as a warned fallback. Frames are encoded while the next one renders, in a separate
+process fed through shared memory (:mod:`render.encoder`) or on a thread.
+
+A video that is not what was rendered never appears at its path: it is written to a temporary file
+beside the target (:func:`mocap.atomic.atomic_path`), re-opened and checked
+(:func:`render.video_check.check_video`: frames counted, last frame decoded, size, index first), and
+only then renamed. Any failure -- the encoder's, the disk's (``ENOSPC``), the check's -- is one
+:class:`~render.errors.VideoError` naming the file, with ``errno`` set for OS errors.
 """
 
 from __future__ import annotations
@@ -14,78 +18,87 @@ import contextlib
 import queue
 import sys
 import threading
-from collections.abc import Iterable, Sequence
+from collections.abc import Iterable
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 
 from mocap.atomic import atomic_path
-from render.encoder import ProcessEncoder
-from render.errors import VideoError
+from render.encoder import EncoderFailure, ProcessEncoder
+from render.errors import VideoError, write_error
+from render.frame_sink import FrameSink, open_sink
+from render.stills import contact_sheet, load_png, save_png
+from render.video_check import VideoInfo, check_video
+from render.video_format import VideoFormat, video_format
 
 __all__ = ["VideoWriter", "write_video", "VideoInfo", "read_video_info", "read_video_frames",
            "save_png", "load_png", "contact_sheet"]
 
 
-class VideoInfo(NamedTuple):
-    n_frames: int
-    width: int
-    height: int
-    fps: float
+def _failure(path: Path, error: BaseException | EncoderFailure) -> VideoError:
+    """One :class:`VideoError` for whatever stopped the encoder (OS errors in words, with errno)."""
+    if isinstance(error, VideoError):
+        return error
+    code = error.errno if isinstance(error, (OSError, EncoderFailure)) else None
+    if isinstance(code, int) and code:
+        return write_error(path, OSError(code, str(error)))
+    return VideoError(f"{path.name}: encoding failed: {error}; no file was left in its place")
 
 
 class VideoWriter:
-    """Write RGB frames ``(height, width, 3) uint8`` to an MP4 file; use as a context manager.
+    """Write RGB frames ``(height, width, 3) uint8`` to a video file; use as a context manager.
 
-    Frames are converted to BGR and encoded while the next one renders: in a separate process fed
-    through shared memory (``encoder="process"``; moderngl keeps the GIL while it waits for llvmpipe,
-    which would stall an encoder thread), or on a thread (``encoder="thread"``). ``"auto"`` (the
-    default) takes the process from 640x360 up, where it pays for its start (~0.3 s).
+    ``codec`` is ``None`` (by extension: ``.mp4`` H.264, ``.webm`` VP9), ``"h264"``, ``"vp9"`` or
+    ``"mp4v"`` (OpenCV's MPEG-4 part 2, which no browser plays: with a warning). ``encoder="process"``
+    encodes in a separate process fed through shared memory (moderngl keeps the GIL while it waits
+    for llvmpipe, which would stall an encoder thread), ``"thread"`` on a thread; ``"auto"`` takes
+    the process from 640x360 up, where it pays for its start (~0.3 s).
     Either :meth:`write` a frame (copied), or take a :meth:`buffer`, fill it, and :meth:`submit` it
     (no copy: the renderer reads pixels straight into it). The file appears at ``path`` only when the
-    writer closes without error.
+    writer closes without error and the file has passed :func:`~render.video_check.check_video`.
     """
 
-    def __init__(self, path: str | Path, fps: float, size: tuple[int, int], *, fourcc: str = "mp4v",
+    def __init__(self, path: str | Path, fps: float, size: tuple[int, int], *, codec: str | None = None,
                  buffers: int = 4, encoder: str = "auto") -> None:
         width, height = int(size[0]), int(size[1])
         if width <= 0 or height <= 0 or width % 2 or height % 2:
             raise VideoError(f"{Path(path).name}: video size must be positive and even (yuv420 halves it), "
                              f"got {width}x{height}")
-        if not fps > 0:
-            raise VideoError(f"{Path(path).name}: fps must be positive, got {fps}")
+        if not 0 < fps < 1000:
+            raise VideoError(f"{Path(path).name}: fps must be positive and below 1000, got {fps}")
         if encoder not in ("auto", "process", "thread"):
             raise VideoError(f"VideoWriter: encoder must be 'auto', 'process' or 'thread', got {encoder!r}")
         if encoder == "auto":
             encoder = "process" if width * height >= 640 * 360 else "thread"
-        self.path, self.fps, self.size, self.fourcc = Path(path), float(fps), (width, height), fourcc
+        self.path, self.fps, self.size = Path(path), float(fps), (width, height)
+        self.format: VideoFormat = video_format(self.path, codec)
         self.encoder, self.n_buffers = encoder, max(2, int(buffers))
         self.n_frames = 0
+        self.info: VideoInfo | None = None
         self._stack = contextlib.ExitStack()
         self._open = False
+        self._tmp: Path | None = None
         self._proc: ProcessEncoder | None = None
-        self._slot: dict[int, int] = {}  # id(buffer) -> shared-memory index
-        self._error: BaseException | str | None = None
+        self._sink: FrameSink | None = None
+        self._slot: dict[int, int] = {}  # id(buffer) -> buffer index
+        self._error: BaseException | EncoderFailure | None = None
         self._thread: threading.Thread | None = None
 
-    def _codec_error(self) -> VideoError:
-        return VideoError(f"{self.path.name}: OpenCV could not open a {self.fourcc!r} video writer "
-                          f"({self.size[0]}x{self.size[1]} at {self.fps:g} fps); the pip wheels of opencv "
-                          f"encode 'mp4v' into .mp4 files")
-
     def __enter__(self) -> VideoWriter:
-        tmp = self._stack.enter_context(atomic_path(self.path))
+        try:
+            self._tmp = self._stack.enter_context(atomic_path(self.path))
+        except OSError as exc:
+            raise write_error(self.path, exc) from None
         try:
             if self.encoder == "process":
-                self._proc = ProcessEncoder(str(tmp), self.fourcc, self.fps, self.size, self.n_buffers)
+                self._proc = ProcessEncoder(str(self._tmp), self.format, self.fps, self.size, self.n_buffers)
                 if not self._proc.opened:
-                    error = self._proc.error
-                    self._proc.close()
-                    raise self._codec_error() if error is None else VideoError(f"{self.path.name}: {error}")
+                    error = self._proc.error or EncoderFailure("the encoder did not start")
+                    self._proc.close(abort=True)
+                    raise _failure(self.path, error)
                 self._slot = {id(f): k for k, f in enumerate(self._proc.frames)}
             else:
-                self._start_thread(tmp)
+                self._start_thread(self._tmp)
         except BaseException:
             self._stack.__exit__(*sys.exc_info())
             raise
@@ -93,12 +106,10 @@ class VideoWriter:
         return self
 
     def _start_thread(self, tmp: Path) -> None:
-        import cv2
-
-        writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*self.fourcc), self.fps, self.size)
-        if not writer.isOpened():
-            raise self._codec_error()
-        self._writer = writer
+        try:
+            self._sink = open_sink(tmp, self.format, self.fps, self.size)
+        except Exception as exc:  # noqa: BLE001 - FFmpeg's errors, as the encoder process reports them
+            raise _failure(self.path, exc) from None
         self._free: queue.Queue[np.ndarray] = queue.Queue()
         for k in range(self.n_buffers):
             buf = np.empty((self.size[1], self.size[0], 3), np.uint8)
@@ -109,17 +120,14 @@ class VideoWriter:
         self._thread.start()
 
     def _encode(self) -> None:
-        import cv2
-
-        bgr = np.empty((self.size[1], self.size[0], 3), np.uint8)
+        assert self._sink is not None
         while True:
             frame = self._todo.get()
             if frame is None:
                 return
             try:
                 if self._error is None:
-                    cv2.cvtColor(frame, cv2.COLOR_RGB2BGR, dst=bgr)
-                    self._writer.write(bgr)
+                    self._sink.write(frame)
             except BaseException as exc:  # reported on the next write or on close
                 self._error = exc
             finally:
@@ -130,7 +138,7 @@ class VideoWriter:
             raise VideoError(f"{self.path.name}: the writer is not open (use 'with VideoWriter(...) as w')")
         error = self._error or (self._proc.error if self._proc is not None else None)
         if error is not None:
-            raise VideoError(f"{self.path.name}: encoding failed: {error}")
+            raise _failure(self.path, error)
 
     def buffer(self) -> np.ndarray:
         """A free ``(height, width, 3) uint8`` frame to fill and pass to :meth:`submit`."""
@@ -140,6 +148,7 @@ class VideoWriter:
         k = self._proc.acquire()
         if k is None:
             self._check()
+            raise VideoError(f"{self.path.name}: the encoder stopped")  # not reached: _check raises
         return self._proc.frames[k]
 
     def submit(self, frame: np.ndarray) -> None:
@@ -160,44 +169,78 @@ class VideoWriter:
         w, h = self.size
         if frame.shape != (h, w, 3) or frame.dtype != np.uint8:
             raise VideoError(f"{self.path.name}: frame {self.n_frames} is {frame.dtype} {frame.shape}; the video "
-                             f"is ({h}, {w}, 3) uint8 (OpenCV would drop it silently)")
+                             f"is ({h}, {w}, 3) uint8")
         buf = self.buffer()
         np.copyto(buf, frame)
         self.submit(buf)
 
-    def __exit__(self, exc_type: object, exc: BaseException | None, tb: object) -> None:
-        written = self.n_frames
+    def _finish(self, abort: bool) -> int | None:
+        """Stop the encoder (finishing the file unless ``abort``); the frames it wrote, None if unknown."""
+        written: int | None = None
         if self._proc is not None:
             self._slot = {}
-            written = self._proc.close()
-            if exc is None and self._proc.error is not None:
+            written = self._proc.close(abort=abort)
+            if self._proc.error is not None and self._error is None:
                 self._error = self._proc.error
         if self._thread is not None:
             self._todo.put(None)
             self._thread.join()
-            self._writer.release()
+            assert self._sink is not None
+            if abort or self._error is not None:
+                self._sink.abort()
+            else:
+                try:
+                    written = self._sink.close()
+                except BaseException as exc:  # the muxer's last writes: the index, the faststart rewrite
+                    self._error = exc
+        return written
+
+    def _verify(self, written: int | None) -> VideoError | None:
+        """The reason the temporary file must not become the video, or None."""
+        if self._error is not None:
+            return _failure(self.path, self._error)
+        if self.n_frames == 0:
+            return VideoError(f"{self.path.name}: no frames were written")
+        if written != self.n_frames:
+            return VideoError(f"{self.path.name}: {self.n_frames} frames submitted, {written} encoded; "
+                              f"no file was left in its place")
+        assert self._tmp is not None
+        try:
+            self.info = check_video(self._tmp, frames=self.n_frames, size=self.size,
+                                    index_first=("movflags", "+faststart") in self.format.container_options)
+        except VideoError as exc:
+            return VideoError(str(exc).replace(self._tmp.name, self.path.name), errno=exc.errno)
+        return None
+
+    def __exit__(self, exc_type: object, exc: BaseException | None, tb: object) -> None:
+        try:
+            written = self._finish(abort=exc is not None)
+        except BaseException:
+            self._open = False
+            self._stack.__exit__(*sys.exc_info())
+            raise
         self._open = False
-        error = None
-        if exc is None and self._error is not None:
-            error = VideoError(f"{self.path.name}: encoding failed: {self._error}")
-        elif exc is None and self.n_frames == 0:
-            error = VideoError(f"{self.path.name}: no frames were written")
-        elif exc is None and written != self.n_frames:
-            error = VideoError(f"{self.path.name}: {self.n_frames} frames submitted, {written} encoded")
+        error = None if exc is not None else self._verify(written)
         if error is not None:
             self._stack.__exit__(type(error), error, None)
             raise error
-        self._stack.__exit__(exc_type, exc, tb)
+        try:
+            self._stack.__exit__(exc_type, exc, tb)
+        except OSError as rename:  # the rename into place (a directory in the way, ...)
+            if exc is not None:
+                raise
+            raise write_error(self.path, rename) from None
 
 
-def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, *, encoder: str = "auto") -> int:
+def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, *, codec: str | None = None,
+                encoder: str = "auto") -> int:
     """Write RGB frames (all the size of the first) to ``path``; returns the number written."""
     it = iter(frames)
     try:
         first = np.asarray(next(it))
     except StopIteration:
         raise VideoError(f"{Path(path).name}: no frames to write") from None
-    with VideoWriter(path, fps, (first.shape[1], first.shape[0]), encoder=encoder) as w:
+    with VideoWriter(path, fps, (first.shape[1], first.shape[0]), codec=codec, encoder=encoder) as w:
         w.write(first)
         for f in it:
             w.write(f)
@@ -205,85 +248,16 @@ def write_video(path: str | Path, frames: Iterable[np.ndarray], fps: float, *, e
 
 
 def read_video_info(path: str | Path) -> VideoInfo:
-    """Frame count (by decoding every frame: container counts can lie), size and rate of a video."""
-    import cv2
-
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise VideoError(f"{Path(path).name}: OpenCV cannot open it as a video")
-    try:
-        fps = float(cap.get(cv2.CAP_PROP_FPS))
-        w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        n = 0
-        while cap.grab():
-            n += 1
-    finally:
-        cap.release()
-    return VideoInfo(n, w, h, fps)
+    """Frame count (packets counted: container headers can lie), size and rate of a video (PyAV)."""
+    return check_video(path)
 
 
 def read_video_frames(path: str | Path) -> list[np.ndarray]:
-    """All frames of a video as RGB ``(H, W, 3) uint8`` arrays (for tests and small clips)."""
-    import cv2
+    """All frames of a video as RGB ``(H, W, 3) uint8`` arrays (for tests and small clips; PyAV)."""
+    import av
 
-    cap = cv2.VideoCapture(str(path))
-    frames = []
     try:
-        while True:
-            ok, bgr = cap.read()
-            if not ok:
-                break
-            frames.append(cv2.cvtColor(bgr, cv2.COLOR_BGR2RGB))
-    finally:
-        cap.release()
-    return frames
-
-
-def save_png(path: str | Path, image: np.ndarray) -> Path:
-    """Write an RGB ``(H, W, 3) uint8`` image as PNG, atomically."""
-    import cv2
-
-    image = np.asarray(image)
-    if image.ndim != 3 or image.shape[2] != 3 or image.dtype != np.uint8:
-        raise VideoError(f"{Path(path).name}: expected an (H, W, 3) uint8 RGB image, got {image.dtype} {image.shape}")
-    path = Path(path)
-    with atomic_path(path) as tmp:
-        if not cv2.imwrite(str(tmp), np.ascontiguousarray(image[..., ::-1])):
-            raise VideoError(f"{path.name}: OpenCV could not write the PNG")
-    return path
-
-
-def load_png(path: str | Path) -> np.ndarray:
-    """Read an image file as RGB ``(H, W, 3) uint8``."""
-    import cv2
-
-    bgr = cv2.imread(str(path), cv2.IMREAD_COLOR)
-    if bgr is None:
-        raise VideoError(f"{Path(path).name}: OpenCV cannot read it as an image")
-    return np.ascontiguousarray(bgr[..., ::-1])
-
-
-def contact_sheet(images: Sequence[np.ndarray], *, cols: int | None = None, labels: Sequence[str] | None = None,
-                  pad: int = 4, background: tuple[int, int, int] = (255, 255, 255)) -> np.ndarray:
-    """A grid of equally sized RGB images ``(H, W, 3)``, ``cols`` per row (default ~square), padded
-    by ``pad`` pixels, each labelled in its top-right corner if ``labels`` are given."""
-    from render.hud import draw_text
-
-    if not len(images):
-        raise VideoError("contact_sheet: no images")
-    h, w = images[0].shape[:2]
-    for i, im in enumerate(images):
-        if im.shape != (h, w, 3):
-            raise VideoError(f"contact_sheet: image {i} is {im.shape}, the first is {(h, w, 3)}")
-    n = len(images)
-    cols = cols or int(np.ceil(np.sqrt(n)))
-    rows = int(np.ceil(n / cols))
-    sheet = np.empty((rows * h + (rows + 1) * pad, cols * w + (cols + 1) * pad, 3), np.uint8)
-    sheet[:] = background
-    for i, im in enumerate(images):
-        r, c = divmod(i, cols)
-        y, x = pad + r * (h + pad), pad + c * (w + pad)
-        sheet[y:y + h, x:x + w] = im
-        if labels is not None:
-            draw_text(sheet[y:y + h, x:x + w], [labels[i]], origin=(w - 6, 4), align="right")
-    return sheet
+        with av.open(str(path)) as container:
+            return [f.to_ndarray(format="rgb24") for f in container.decode(video=0)]
+    except (av.error.FFmpegError, OSError) as exc:
+        raise VideoError(f"{Path(path).name}: cannot read it as a video ({exc})") from None

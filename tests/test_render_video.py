@@ -1,7 +1,8 @@
-"""MP4 writing read back with OpenCV, PNG stills, contact sheets, the HUD, and ``retarget render``."""
+"""Videos read back with PyAV, PNG stills, contact sheets, the HUD, and ``retarget render``."""
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.util
 from pathlib import Path
 
@@ -52,7 +53,7 @@ def test_writer_buffers_are_zero_copy(tmp_path: Path, encoder: str):
 
 def test_writer_rejects_wrong_frames_and_leaves_no_file(tmp_path: Path):
     path = tmp_path / "bad.mp4"
-    with pytest.raises(VideoError, match=r"frame 1 is uint8 \(48, 62, 3\); the video is \(48, 64, 3\)"):
+    with pytest.raises(VideoError, match=r"frame 1 is uint8 \(48, 62, 3\); the video is \(48, 64, 3\) uint8"):
         with VideoWriter(path, 30.0, (64, 48)) as w:
             w.write(frames(1)[0])
             w.write(np.zeros((48, 62, 3), np.uint8))
@@ -63,9 +64,13 @@ def test_writer_rejects_wrong_frames_and_leaves_no_file(tmp_path: Path):
         with VideoWriter(path, 30.0, (64, 48)):
             pass
     assert not path.exists()
-    for encoder in ("thread", "process"):
-        with pytest.raises(VideoError, match="could not open"):
-            with VideoWriter(tmp_path / "x.mp4", 30.0, (64, 48), fourcc="XXXX", encoder=encoder):
+    with pytest.raises(VideoError, match="codec 'xvid' does not go in a .mp4 file; choose one of h264, mp4v"):
+        VideoWriter(tmp_path / "x.mp4", 30.0, (64, 48), codec="xvid")
+    for encoder in ("thread", "process"):  # an encoder FFmpeg does not have fails at the start
+        w = VideoWriter(tmp_path / "x.mp4", 30.0, (64, 48), encoder=encoder)
+        w.format = dataclasses.replace(w.format, encoder="libnothere")
+        with pytest.raises(VideoError, match="x.mp4: encoding failed: .*libnothere"):
+            with w:
                 pass
     assert not list(tmp_path.iterdir())
 
@@ -128,7 +133,7 @@ def test_retarget_render_command(tmp_path: Path, gl):  # noqa: F811
     assert main(["render", str(bvh), "--sheet", "-o", str(sheet), "--size", "192x96", "--quiet"]) == 0
     assert load_png(sheet).shape[1] > 192
     report = tmp_path / "fit.json"
-    report.write_text('{"residuals": {"per_frame_rms_mm": [12.0]}}')
+    report.write_text('{"marker_rms_mm": [12.0, null' + ', 14.5' * 18 + ']}')  # a fit report: one value a frame
     assert main(["render", str(bvh), "--report", str(report), "-o", str(png), "--size", "160x96", "--quiet"]) == 0
     # markers from a capture (here the joint centres, with a gap), and a capture rendered on its own
     from mocap.io import load, save, trajectories_from_motion

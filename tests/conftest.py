@@ -1,0 +1,94 @@
+"""Fixtures shared by the test modules: a tiny full-able disk, and a headless Chromium with a local web server.
+
+- ``tiny_disk(kib)``: a freshly mounted tmpfs of ``kib`` KiB (unmounted afterwards), for "disk full"
+  tests. Mounting needs root (CAP_SYS_ADMIN); elsewhere the test is skipped, saying so.
+- ``chromium``: Debian's ``chromium`` driven by Playwright (never Playwright's own browser downloads);
+  skipped, saying which part is missing, when the browser or the ``playwright`` package is absent.
+- ``web_server(directory)``: serves a directory on 127.0.0.1 from a thread; returns the base URL.
+"""
+
+from __future__ import annotations
+
+import functools
+import http.server
+import os
+import shutil
+import subprocess
+import threading
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture
+def tiny_disk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[[int], Path]]:
+    """A factory: ``tiny_disk(kib)`` mounts a tmpfs of ``kib`` KiB and returns its directory."""
+    mounted: list[Path] = []
+
+    def mount(kib: int) -> Path:
+        where = tmp_path_factory.mktemp("tiny_disk")
+        if os.geteuid() != 0 or shutil.which("mount") is None:
+            pytest.skip("mounting a small tmpfs (a disk that fills up) needs root and mount(8)")
+        run = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={int(kib)}k", "tmpfs", str(where)],
+                             capture_output=True, text=True)
+        if run.returncode:
+            pytest.skip(f"cannot mount a tmpfs here: {run.stderr.strip() or run.returncode}")
+        mounted.append(where)
+        return where
+
+    yield mount
+    for where in mounted:
+        subprocess.run(["umount", "-l", str(where)], capture_output=True)
+
+
+def chromium_executable() -> str | None:
+    """The system Chromium: ``$CHROMIUM``, else ``chromium`` or ``chromium-browser`` on the PATH."""
+    for name in (os.environ.get("CHROMIUM"), "chromium", "chromium-browser"):
+        if name and shutil.which(name):
+            return shutil.which(name)
+    return None
+
+
+@pytest.fixture(scope="session")
+def chromium():
+    """A headless Playwright ``Browser`` running the system Chromium (autoplay allowed)."""
+    exe = chromium_executable()
+    if exe is None:
+        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium; ./dev.sh setup does it)")
+    try:
+        from playwright.sync_api import sync_playwright
+    except ImportError:
+        pytest.skip("the playwright Python package is not installed (pip install playwright)")
+    args = ["--autoplay-policy=no-user-gesture-required"]
+    if os.geteuid() == 0:  # Chromium refuses to start its sandbox as root
+        args.append("--no-sandbox")
+    with sync_playwright() as p:
+        browser = p.chromium.launch(executable_path=exe, args=args, headless=True)
+        try:
+            yield browser
+        finally:
+            browser.close()
+
+
+class _QuietHandler(http.server.SimpleHTTPRequestHandler):
+    def log_message(self, *args: object) -> None:  # keep the test output clean
+        pass
+
+
+@pytest.fixture
+def web_server() -> Iterator[Callable[[Path], str]]:
+    """A factory: ``web_server(directory)`` serves it on 127.0.0.1 (a free port) and returns the base URL."""
+    servers: list[http.server.ThreadingHTTPServer] = []
+
+    def serve(directory: Path) -> str:
+        handler = functools.partial(_QuietHandler, directory=str(directory))
+        server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
+        threading.Thread(target=server.serve_forever, name="test-web-server", daemon=True).start()
+        servers.append(server)
+        return f"http://127.0.0.1:{server.server_address[1]}"
+
+    yield serve
+    for server in servers:
+        server.shutdown()
+        server.server_close()
