@@ -1,10 +1,16 @@
 """Benchmark of the preview renderer: render + read back + encode at 1280x720 with shadows.
 
 The scene is the brief's: a walking figure with 20 bones (capsules) and 21 joints (spheres), 40 measured
-markers coloured by residual, 40 model markers and the residual lines between them, a HUD, the
-ground grid and one shadow-casting light. Prints the figures; the LAST LINE is one JSON object.
+markers coloured by residual, 40 model markers and the residual lines between them, a HUD with the
+residual strip, the ground grid and one shadow-casting light. The same clip is encoded as H.264 MP4
+(the default), VP9 WebM and the old mp4v MP4 in one run, the runs interleaved so that the machine's
+load falls on each alike. Prints the figures; the LAST LINE is one JSON object.
 
-    python bench/render.py [--frames 150] [--size 1280x720] [--msaa 0]
+    python bench/render.py [--frames 150] [--size 1280x720] [--msaa 0] [--repeat 3]
+
+The wall-clock frames/s depend on what else runs on the machine; the CPU milliseconds per frame
+(this process and the encoder process) do not, and 1000 x cores / CPU ms is the ceiling on an idle
+machine (rendering and encoding overlap).
 
 pyrender is measured on the same figure only if it is installed (it is not a dependency); otherwise
 the ratio is given against the figures recorded on this machine (pyrender 3.7 fps, the first moderngl
@@ -54,13 +60,23 @@ def bench_render_only(clip, frames: int) -> tuple[float, float]:
     return frames / (time.perf_counter() - t), 1000.0 * (_cpu() - c) / frames
 
 
-def bench_video(clip, path: Path) -> tuple[float, float, int]:
-    """(frames per second, CPU ms per frame, frames) of render + read back + HUD + encode to MP4."""
+#: The encodings compared: name -> (file suffix, codec).
+CODECS = {"h264": (".mp4", "h264"), "mp4v": (".mp4", "mp4v"), "vp9": (".webm", "vp9")}
+
+
+def bench_video(clip, path: Path, codec: str) -> tuple[float, float, int, int]:
+    """(frames per second, CPU ms per frame, frames, file bytes) of render + read back + HUD + encode
+    (+ the check of the written file) in ``codec``."""
+    import warnings
+
     from render.clip import render_video
+    from render.video_format import VideoFormatWarning
 
     t, c = time.perf_counter(), _cpu()
-    n = render_video(clip, path)
-    return n / (time.perf_counter() - t), 1000.0 * (_cpu() - c) / n, n
+    with warnings.catch_warnings():  # mp4v is measured on purpose
+        warnings.simplefilter("ignore", VideoFormatWarning)
+        n = render_video(clip, path, codec=codec)
+    return n / (time.perf_counter() - t), 1000.0 * (_cpu() - c) / n, n, path.stat().st_size
 
 
 def bench_pyrender(d, width: int, height: int, frames: int) -> float | None:
@@ -128,11 +144,26 @@ def main(argv: list[str] | None = None) -> int:
           f"(+ model markers and residual lines), {width}x{height}, shadows, MSAA {args.msaa}")
     print(f"draw calls per frame: {stats.draw_calls} ({stats.instances} instances)")
     print(f"render + read back + HUD:          {render_fps:6.1f} frames/s  ({render_cpu:5.1f} CPU ms/frame)")
+    runs_by = {name: [] for name in CODECS}
     with tempfile.TemporaryDirectory() as tmp:
-        vruns = [bench_video(clip, Path(tmp) / "bench.mp4") for _ in range(args.repeat)]
-    video_fps, video_cpu, n = max(vruns)
-    print(f"render + read back + HUD + encode: {video_fps:6.1f} frames/s  ({video_cpu:5.1f} CPU ms/frame; "
-          f"{n} frames, mp4v; best of {args.repeat}: {', '.join(f'{r[0]:.1f}' for r in vruns)})")
+        for _ in range(args.repeat):  # interleaved: load changes hit every codec alike
+            for name, (suffix, codec) in CODECS.items():
+                runs_by[name].append(bench_video(clip, Path(tmp) / f"bench-{name}{suffix}", codec))
+    video = {}
+    cores = os.cpu_count() or 1
+    for name, vruns in runs_by.items():
+        fps, cpu, n, size = max(vruns)
+        mbps = size * 8 / (n / clip.spec.fps) / 1e6
+        video[name] = {"fps": round(fps, 2), "cpu_ms_per_frame": round(min(r[1] for r in vruns), 1),
+                       "idle_ceiling_fps": round(1000.0 * cores / min(r[1] for r in vruns), 1),
+                       "bytes": size, "mbit_per_s": round(mbps, 2), "runs_fps": [round(r[0], 1) for r in vruns]}
+        print(f"render + read back + HUD + encode, {name:4s}: {fps:6.1f} frames/s  "
+              f"({video[name]['cpu_ms_per_frame']:5.1f} CPU ms/frame: {video[name]['idle_ceiling_fps']:.0f} frames/s "
+              f"on {cores} idle cores; {n} frames, {size / 1e6:.2f} MB = {mbps:.1f} Mb/s; "
+              f"runs {', '.join(f'{r[0]:.1f}' for r in vruns)})")
+    video_fps, n = video["h264"]["fps"], args.frames
+    end_load = os.getloadavg()[0]
+    print(f"load average {end_load:.2f} at the end")
     py_fps = bench_pyrender(demo, width, height, min(args.frames, 60))
     if py_fps is None:
         ratio = video_fps / RECORDED["pyrender_fps"]
@@ -146,8 +177,11 @@ def main(argv: list[str] | None = None) -> int:
         "benchmark": "render", "width": width, "height": height, "frames": n, "msaa": args.msaa,
         "shadows": True, "bones": int(len(demo.parents) - 1), "markers": int(demo.markers.shape[1]),
         "draw_calls": stats.draw_calls, "render_readback_fps": round(render_fps, 2),
-        "fps": round(video_fps, 2), "cpu_ms_per_frame": round(video_cpu, 1), "load_average": round(load, 2),
-        "target_fps": 30.0, "meets_target": bool(video_fps >= 30.0),
+        "codec": "h264", "fps": video_fps, "cpu_ms_per_frame": video["h264"]["cpu_ms_per_frame"],
+        "mp4v_fps": video["mp4v"]["fps"], "vp9_fps": video["vp9"]["fps"], "video": video,
+        "render_cpu_ms_per_frame": round(render_cpu, 1),
+        "load_average": round(load, 2), "load_average_end": round(end_load, 2),
+        "target_fps": 60.0, "meets_target": bool(video_fps >= 60.0),
         "pyrender_fps": None if py_fps is None else round(py_fps, 2),
         "ratio_vs_pyrender": round(ratio, 2), "ratio_basis": "measured" if py_fps is not None else "recorded",
         "recorded": RECORDED, "cpus": os.cpu_count(),

@@ -57,16 +57,18 @@ def _blend_line(image: np.ndarray, text: str, at: tuple[int, int], extent: tuple
     if r1 <= r0 or c1 <= c0:
         return
     region = image[top + r0:top + r1, left + c0:left + c1]
-    out = region.astype(np.float32)
     layers = []
     if outline is not None:
         kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
-        layers.append((cv2.dilate(mask, kernel), outline))
-    layers.append((mask, color))
+        layers.append((cv2.dilate(mask, kernel)[r0:r1, c0:c1], outline))
+    layers.append((mask[r0:r1, c0:c1], color))
+    # only the covered pixels (a fifth of the box or less): the HUD stays well under a millisecond
+    rows, cols = np.nonzero(layers[0][0])
+    px = region[rows, cols].astype(np.float32)  # (N, 3)
     for alpha, rgb in layers:
-        a = alpha[r0:r1, c0:c1, None].astype(np.float32) / 255.0
-        out = out * (1.0 - a) + np.asarray(rgb, np.float32) * a
-    region[...] = np.clip(out + 0.5, 0, 255).astype(np.uint8)
+        a = alpha[rows, cols, None].astype(np.float32) * np.float32(1.0 / 255.0)
+        px += (np.asarray(rgb, np.float32) - px) * a
+    region[rows, cols] = (px + 0.5).astype(np.uint8)
 
 
 def hud_lines(*, clip: str, frame: int, n_frames: int, time: float, rms: float | None = None) -> list[str]:

@@ -66,7 +66,7 @@ def draw_residual_strip(image: np.ndarray, values: np.ndarray, frame: int, box: 
     top = strip_scale(v, thr)
     x, y, w, h = box
     region = image[y:y + h, x:x + w]
-    region[...] = (0.35 * region + 0.65 * 250).astype(np.uint8)  # a light, translucent card
+    cv2.addWeighted(region, 0.35, region, 0.0, 0.65 * 250, dst=region)  # a light, translucent card
     cv2.rectangle(image, (x, y), (x + w - 1, y + h - 1), (150, 150, 155), 1)
     pts = strip_points(v, box, top)
     ok = np.isfinite(v)
