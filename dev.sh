@@ -28,6 +28,13 @@ setup() {
     # gcc compiles the CasADi-generated IK kernels (a slower pure-CasADi path is used without it)
     apt-get update -qq && apt-get install -y -qq gcc >/dev/null || true
   fi
+  if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    # the browser tests play the previews in Debian's chromium, driven by Playwright's Python package
+    # (Playwright's own browser downloads are never used); skipped with a reason without it
+    echo "[setup] installing chromium (browser tests)"
+    apt-get update -qq && apt-get install -y -qq chromium >/dev/null || \
+      echo "[setup] note: could not install chromium; the browser tests will be skipped" >&2
+  fi
   if command -v npm >/dev/null 2>&1 && [ ! -d .cache/gltf-validator/node_modules/gltf-validator ]; then
     # the Khronos glTF validator checks exported files in the tests (skipped with a reason if absent)
     timeout 300 npm install --silent --prefix .cache/gltf-validator gltf-validator >/dev/null 2>&1 || \

@@ -152,7 +152,7 @@ def main(argv: list[str] | None = None) -> int:
     video = {}
     cores = os.cpu_count() or 1
     for name, vruns in runs_by.items():
-        fps, cpu, n, size = max(vruns)
+        fps, _, n, size = max(vruns)
         mbps = size * 8 / (n / clip.spec.fps) / 1e6
         video[name] = {"fps": round(fps, 2), "cpu_ms_per_frame": round(min(r[1] for r in vruns), 1),
                        "idle_ceiling_fps": round(1000.0 * cores / min(r[1] for r in vruns), 1),

@@ -14,8 +14,16 @@ from render.clip import Panel
 from render.joint_tree import JointTree
 from render.views import SkeletonStyle, SkeletonView
 
-__all__ = ["skeleton_view", "joint_tree", "panel_from_motion", "panel_from_trajectories", "resample_nearest",
-           "report_rms", "report_rms_threshold", "REPORT_RMS_KEYS"]
+__all__ = [
+    "REPORT_RMS_KEYS",
+    "joint_tree",
+    "panel_from_motion",
+    "panel_from_trajectories",
+    "report_rms",
+    "report_rms_threshold",
+    "resample_nearest",
+    "skeleton_view",
+]
 
 
 def skeleton_view(skeleton: Any, style: SkeletonStyle | None = None) -> SkeletonView:
@@ -80,7 +88,7 @@ def report_rms(report: dict) -> np.ndarray | None:
     value is not a list (``marker_rms_mm`` as a summary object or a number, in other reports) is
     skipped. Null entries become NaN. None if there is no such list.
     """
-    queue = [report]
+    queue: list[Any] = [report]
     while queue:
         node = queue.pop(0)
         if isinstance(node, dict):

@@ -60,24 +60,24 @@ def _main(argv: list[str]) -> int:
 
     shms = []
     opened = False
-    sink = None
+    sink: FrameSink | None = None
     try:
         for name in job["buffers"]:
             shm = shared_memory.SharedMemory(name=name)
             # the parent owns the segments and unlinks them: keep this process's tracker off them
-            resource_tracker.unregister(shm._name, "shared_memory")  # noqa: SLF001
+            resource_tracker.unregister(getattr(shm, "_name"), "shared_memory")  # noqa: B009 - private name
             shms.append(shm)
         frames = [np.ndarray((h, w, 3), np.uint8, buffer=s.buf) for s in shms]
         sink = open_sink(job["path"], _format(job["format"]), float(job["fps"]), (w, h))
         opened = True
         say("opened 1")
         n = _encode(sys.stdin.buffer, frames, sink, say)
-        sink, closing = None, sink
-        closing.close()
+        opened_sink, sink = sink, None  # closing: a failure now must not abort() it again
+        opened_sink.close()
         del frames
         say(f"closed {n}")
         return 0
-    except Exception as exc:  # reported to the renderer, which raises it as a VideoError
+    except Exception as exc:  # noqa: BLE001 - every failure is reported to the renderer (a VideoError there)
         if sink is not None:
             sink.abort()
         if not opened:
@@ -86,7 +86,6 @@ def _main(argv: list[str]) -> int:
         say(f"error {errno} {type(exc).__name__}: {exc}")
         return 1
     finally:
-        frames = []
         for s in shms:
             with contextlib.suppress(BufferError):  # a view survives in a traceback: exiting frees it
                 s.close()

@@ -12,6 +12,7 @@ The process is ``python -m render.encode_worker`` started with :mod:`subprocess`
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import json
 import os
@@ -25,7 +26,7 @@ import numpy as np
 from render.frame_buffers import FrameBuffers
 from render.video_format import VideoFormat
 
-__all__ = ["ProcessEncoder", "EncoderFailure", "INDEX"]
+__all__ = ["INDEX", "EncoderFailure", "ProcessEncoder"]
 
 INDEX = struct.Struct("<i")  # parent -> child: a buffer index, or -1 to finish
 
@@ -114,10 +115,9 @@ class ProcessEncoder:
             elif self._proc.poll() is None:
                 self._proc.kill()
             for pipe in (self._proc.stdin, self._proc.stdout):
-                try:
-                    pipe.close()
-                except OSError:
-                    pass
+                if pipe is not None:
+                    with contextlib.suppress(OSError):  # the child is gone: a broken pipe
+                        pipe.close()
             try:
                 self._proc.wait(timeout=30)
             except subprocess.TimeoutExpired:

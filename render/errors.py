@@ -8,7 +8,7 @@ from pathlib import Path
 
 from mocap.errors import MocapError
 
-__all__ = ["RenderError", "GLContextError", "VideoError", "EGL_PACKAGES", "write_error"]
+__all__ = ["EGL_PACKAGES", "GLContextError", "RenderError", "VideoError", "write_error"]
 
 #: Debian/Ubuntu packages that provide headless OpenGL through EGL (Mesa's llvmpipe, no GPU needed).
 EGL_PACKAGES = ("libegl1", "libgl1-mesa-dri", "libegl-mesa0")

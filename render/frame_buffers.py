@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["FrameBuffers", "SEGMENT_PREFIX", "remove_stale_segments", "segment_owner"]
+__all__ = ["SEGMENT_PREFIX", "FrameBuffers", "remove_stale_segments", "segment_owner"]
 
 SEGMENT_PREFIX = "mocap-render-"
 _NAME = re.compile(re.escape(SEGMENT_PREFIX) + r"(\d+)-[0-9a-f]+-\d+$")
@@ -48,7 +48,7 @@ def remove_stale_segments(directory: str | Path = SHM_DIR) -> list[str]:
     A reused pid keeps its segments until that process ends too: they are never taken from a live one.
     """
     directory = Path(directory)
-    removed = []
+    removed: list[str] = []
     try:
         names = sorted(p.name for p in directory.iterdir())
     except OSError:

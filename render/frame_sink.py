@@ -9,6 +9,7 @@ which is why every video is re-read after writing (:mod:`render.video_check`).
 
 from __future__ import annotations
 
+import contextlib
 from fractions import Fraction
 from pathlib import Path
 from typing import Any, Protocol
@@ -17,7 +18,7 @@ import numpy as np
 
 from render.video_format import VideoFormat
 
-__all__ = ["FrameSink", "PyAVSink", "OpenCVSink", "open_sink", "frame_rate"]
+__all__ = ["FrameSink", "OpenCVSink", "PyAVSink", "frame_rate", "open_sink"]
 
 # BT.601 limited range: what cv2.COLOR_RGB2YUV_I420 produces (white -> Y 235), tagged in the stream
 # so that players use the same matrix back (AVCOL_SPC_SMPTE170M, AVCOL_RANGE_MPEG; BT.709 primaries
@@ -54,17 +55,17 @@ class PyAVSink:
         self._av = av
         self._container: Any = av.open(str(path), "w", format=fmt.container, options=dict(fmt.container_options))
         try:
-            stream = self._container.add_stream(fmt.encoder, rate=rate, options=dict(fmt.options))
+            stream: Any = self._container.add_stream(fmt.encoder, rate=rate, options=dict(fmt.options))
             stream.width, stream.height, stream.pix_fmt = w, h, "yuv420p"
-            cc = stream.codec_context
+            cc: Any = stream.codec_context
             # one encoder thread: the renderer's llvmpipe threads use the other core
             cc.thread_count = threads
-            cc.gop_size = max(1, int(round(fmt.keyframe_seconds * float(rate))))
+            cc.gop_size = max(1, round(fmt.keyframe_seconds * float(rate)))
             cc.colorspace, cc.color_range, cc.color_primaries, cc.color_trc = _COLORSPACE, _RANGE, _PRIMARIES, _TRC
         except BaseException:
             self.abort()
             raise
-        self._stream = stream
+        self._stream: Any = stream
         self._time_base = 1 / rate
         self._yuv = np.empty((h * 3 // 2, w), np.uint8)
         self.n = 0
@@ -94,10 +95,8 @@ class PyAVSink:
     def abort(self) -> None:
         container, self._container = getattr(self, "_container", None), None
         if container is not None:
-            try:
+            with contextlib.suppress(Exception):  # already failing; the file is discarded
                 container.close()
-            except Exception:  # noqa: BLE001 - already failing; the file is discarded
-                pass
 
 
 class OpenCVSink:
@@ -108,7 +107,7 @@ class OpenCVSink:
 
         from render.errors import VideoError
 
-        self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fmt.encoder), float(fps), size)
+        self._writer = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*fmt.encoder), float(fps), size)
         if not self._writer.isOpened():
             raise VideoError(f"{Path(path).name}: OpenCV could not open a {fmt.encoder!r} video writer "
                              f"({size[0]}x{size[1]} at {fps:g} fps)")

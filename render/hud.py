@@ -26,7 +26,7 @@ def draw_text(image: np.ndarray, lines: Sequence[str], *, origin: tuple[int, int
 
     h = image.shape[0]
     scale = scale if scale is not None else max(0.35, h / 1200.0)
-    thick = max(1, int(round(scale * 1.6)))
+    thick = max(1, round(scale * 1.6))
     grow = max(1, (thick + 1) // 2) if outline is not None else 0
     font = cv2.FONT_HERSHEY_SIMPLEX
     x0, y = origin

@@ -11,7 +11,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["StripBox", "strip_scale", "strip_points", "draw_residual_strip"]
+__all__ = ["StripBox", "draw_residual_strip", "strip_points", "strip_scale"]
 
 
 class StripBox(NamedTuple):
@@ -74,18 +74,18 @@ def draw_residual_strip(image: np.ndarray, values: np.ndarray, frame: int, box: 
         poly = np.round(pts[a:b] * 4).astype(np.int32)  # 2 fractional bits: smooth antialiased lines
         cv2.polylines(image, [poly], False, (40, 90, 200), 1, cv2.LINE_AA, shift=2)
     if thr is not None:
-        ty = int(round(strip_points(np.array([thr]), box, top)[0, 1]))
+        ty = round(strip_points(np.array([thr]), box, top)[0, 1])
         for sx in range(x, x + w, 8):
             cv2.line(image, (sx, ty), (min(sx + 4, x + w - 1), ty), (200, 60, 40), 1)
     f = int(np.clip(frame, 0, len(v) - 1))
-    cx = int(round(pts[f, 0]))
+    cx = round(pts[f, 0])
     cv2.line(image, (cx, y), (cx, y + h - 1), (30, 30, 35), 1)
     if ok[f]:
-        cv2.circle(image, (cx, int(round(pts[f, 1]))), 3, (30, 30, 35), -1, cv2.LINE_AA)
+        cv2.circle(image, (cx, round(pts[f, 1])), 3, (30, 30, 35), -1, cv2.LINE_AA)
     text_scale = max(0.35, h / 220.0)
     now = "--" if not ok[f] else f"{v[f]:.1f}"
     text = f"{label} {now} {unit}  (axis 0-{top:.0f} {unit}"
     text += f", dashed: threshold {thr:.0f} {unit})" if thr is not None else ")"
-    (_, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, text_scale, max(1, int(round(text_scale * 1.6))))
+    (_, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, text_scale, max(1, round(text_scale * 1.6)))
     draw_text(image, [text], origin=(x, max(0, y - th - 2 * base - 4)), scale=text_scale)
     return image

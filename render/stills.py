@@ -10,7 +10,7 @@ import numpy as np
 from mocap.atomic import atomic_write_bytes
 from render.errors import VideoError, write_error
 
-__all__ = ["save_png", "load_png", "contact_sheet"]
+__all__ = ["contact_sheet", "load_png", "save_png"]
 
 
 def save_png(path: str | Path, image: np.ndarray) -> Path:

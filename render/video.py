@@ -20,6 +20,8 @@ import sys
 import threading
 from collections.abc import Iterable
 from pathlib import Path
+from types import TracebackType
+from typing import Self
 
 import numpy as np
 
@@ -31,8 +33,16 @@ from render.stills import contact_sheet, load_png, save_png
 from render.video_check import VideoInfo, check_video
 from render.video_format import VideoFormat, video_format
 
-__all__ = ["VideoWriter", "write_video", "VideoInfo", "read_video_info", "read_video_frames",
-           "save_png", "load_png", "contact_sheet"]
+__all__ = [
+    "VideoInfo",
+    "VideoWriter",
+    "contact_sheet",
+    "load_png",
+    "read_video_frames",
+    "read_video_info",
+    "save_png",
+    "write_video",
+]
 
 
 def _failure(path: Path, error: BaseException | EncoderFailure) -> VideoError:
@@ -84,7 +94,7 @@ class VideoWriter:
         self._error: BaseException | EncoderFailure | None = None
         self._thread: threading.Thread | None = None
 
-    def __enter__(self) -> VideoWriter:
+    def __enter__(self) -> Self:
         try:
             self._tmp = self._stack.enter_context(atomic_path(self.path))
         except OSError as exc:
@@ -128,7 +138,7 @@ class VideoWriter:
             try:
                 if self._error is None:
                     self._sink.write(frame)
-            except BaseException as exc:  # reported on the next write or on close
+            except BaseException as exc:  # noqa: BLE001 - reported on the next write or on close
                 self._error = exc
             finally:
                 self._free.put(frame)
@@ -191,7 +201,7 @@ class VideoWriter:
             else:
                 try:
                     written = self._sink.close()
-                except BaseException as exc:  # the muxer's last writes: the index, the faststart rewrite
+                except BaseException as exc:  # noqa: BLE001 - the muxer's last writes (index, faststart)
                     self._error = exc
         return written
 
@@ -212,7 +222,8 @@ class VideoWriter:
             return VideoError(str(exc).replace(self._tmp.name, self.path.name), errno=exc.errno)
         return None
 
-    def __exit__(self, exc_type: object, exc: BaseException | None, tb: object) -> None:
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None) -> None:
         try:
             written = self._finish(abort=exc is not None)
         except BaseException:

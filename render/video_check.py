@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import struct
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 from render.errors import VideoError
 
@@ -33,7 +33,7 @@ def mp4_top_level_boxes(path: str | Path, *, limit: int = 64) -> list[str]:
     """
     path = Path(path)
     size = path.stat().st_size
-    boxes = []
+    boxes: list[str] = []
     with path.open("rb") as f:
         pos = 0
         while pos + 8 <= size and len(boxes) < limit:
@@ -77,7 +77,7 @@ def check_video(path: str | Path, *, frames: int | None = None, size: tuple[int,
         stream = container.streams.video[0]
         w, h = stream.codec_context.width, stream.codec_context.height
         rate = stream.average_rate or stream.base_rate or stream.guessed_rate
-        count, group = 0, []
+        count, group = 0, list[Any]()
         try:
             for packet in container.demux(stream):
                 if packet.size == 0:  # the demuxer's end-of-stream marker
@@ -87,8 +87,8 @@ def check_video(path: str | Path, *, frames: int | None = None, size: tuple[int,
                     group = []
                 group.append(packet)
             decoded = 0
-            for packet in [*group, None]:
-                decoded += len(stream.codec_context.decode(packet))
+            for last in [*group, None]:
+                decoded += len(stream.codec_context.decode(last))
         except (av.error.FFmpegError, OSError) as exc:
             raise _open_error(path, exc) from None
     if frames is not None and count != frames:

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from render.errors import VideoError
 
-__all__ = ["VideoFormat", "VideoFormatWarning", "video_format", "CODECS", "pyav_codecs"]
+__all__ = ["CODECS", "VideoFormat", "VideoFormatWarning", "pyav_codecs", "video_format"]
 
 
 class VideoFormatWarning(UserWarning):

@@ -31,7 +31,7 @@ def tiny_disk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[[in
         if os.geteuid() != 0 or shutil.which("mount") is None:
             pytest.skip("mounting a small tmpfs (a disk that fills up) needs root and mount(8)")
         run = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={int(kib)}k", "tmpfs", str(where)],
-                             capture_output=True, text=True)
+                             check=False, capture_output=True, text=True)
         if run.returncode:
             pytest.skip(f"cannot mount a tmpfs here: {run.stderr.strip() or run.returncode}")
         mounted.append(where)
@@ -39,7 +39,7 @@ def tiny_disk(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Callable[[in
 
     yield mount
     for where in mounted:
-        subprocess.run(["umount", "-l", str(where)], capture_output=True)
+        subprocess.run(["umount", "-l", str(where)], check=False, capture_output=True)
 
 
 def chromium_executable() -> str | None:

@@ -55,7 +55,7 @@ def _patches() -> tuple[np.ndarray, list[tuple[int, int, int]]]:
     """A frame of flat vertical bands in the skeleton, residual and background colours."""
     from render.colors import SKELETON_COLORS
 
-    colours = [tuple(int(round(255 * c)) for c in rgb[:3]) for rgb in SKELETON_COLORS]
+    colours = [tuple(round(255 * c) for c in rgb[:3]) for rgb in SKELETON_COLORS]
     colours += [(40, 180, 60), (230, 200, 40), (200, 40, 40), (238, 240, 245), (30, 30, 30)]
     frame = np.zeros((HEIGHT, WIDTH, 3), np.uint8)
     band = WIDTH // len(colours)

@@ -9,7 +9,12 @@ from render_fixtures import gl, gl_ctx  # noqa: F401  (fixtures)
 from render.adapters import report_rms, report_rms_threshold
 from render.errors import RenderError
 from render.hud import draw_text
-from render.residual_strip import StripBox, draw_residual_strip, strip_points, strip_scale
+from render.residual_strip import (
+    StripBox,
+    draw_residual_strip,
+    strip_points,
+    strip_scale,
+)
 
 
 def _distance_to(mask: np.ndarray) -> np.ndarray:
@@ -29,7 +34,7 @@ def test_outline_hugs_the_text(text: str, scale: float):
     dark = (img < 110).all(axis=-1)  # the strokes, antialiased edges included
     light = (img > 190).all(axis=-1)
     assert dark.any() and light.any()
-    thick = max(1, int(round(scale * 1.6)))
+    thick = max(1, round(scale * 1.6))
     grow = max(1, (thick + 1) // 2)
     assert _distance_to(dark)[light].max() <= grow + 2.5
     # and the text ends where getTextSize says: nothing drawn right of it
@@ -78,7 +83,7 @@ def test_strip_draws_curve_cursor_and_gap():
     # the curve rises to the right: its lowest row (largest y) is at the left
     left, right = np.flatnonzero(blue[:, 25]), np.flatnonzero(blue[:, 170])
     assert left.mean() > right.mean()
-    cursor = int(round(pts[30, 0]))
+    cursor = round(pts[30, 0])
     assert (img[40:90, cursor] < 60).all(axis=-1).sum() > 40  # a dark vertical line at the frame shown
 
 

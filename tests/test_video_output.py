@@ -18,7 +18,12 @@ import numpy as np
 import pytest
 
 from render.errors import VideoError
-from render.frame_buffers import SEGMENT_PREFIX, FrameBuffers, remove_stale_segments, segment_owner
+from render.frame_buffers import (
+    SEGMENT_PREFIX,
+    FrameBuffers,
+    remove_stale_segments,
+    segment_owner,
+)
 from render.frame_sink import OpenCVSink, PyAVSink
 from render.video import VideoWriter, read_video_frames, read_video_info, write_video
 from render.video_check import check_video, mp4_top_level_boxes
@@ -177,13 +182,13 @@ def test_a_real_full_disk(tiny_disk, encoder: str):
 @needs_dev_shm
 def test_killed_encoder_process(tmp_path: Path):
     path = tmp_path / "killed.mp4"
-    with pytest.raises(VideoError, match="killed.mp4: encoding failed: the encoder process ended"):
-        with VideoWriter(path, 30.0, (64, 48), encoder="process") as w:
-            for i, f in enumerate(frames(50)):
-                if i == 10:
-                    w._proc._proc.send_signal(signal.SIGKILL)  # noqa: SLF001
-                    w._proc._proc.wait()  # noqa: SLF001
-                w.write(f)
+    with (pytest.raises(VideoError, match="killed.mp4: encoding failed: the encoder process ended"),
+          VideoWriter(path, 30.0, (64, 48), encoder="process") as w):
+        for i, f in enumerate(frames(50)):
+            if i == 10:
+                w._proc._proc.send_signal(signal.SIGKILL)
+                w._proc._proc.wait()
+            w.write(f)
     assert leftovers(tmp_path) == [] and my_segments() == []
 
 
@@ -193,10 +198,10 @@ def test_shared_memory_released_on_every_path(tmp_path: Path):
         assert len(my_segments()) == 4
         w.write(frames(1)[0])
     assert my_segments() == []
-    with pytest.raises(KeyError):  # the caller's own error in the middle of a video
-        with VideoWriter(tmp_path / "raise.mp4", 30.0, (64, 48), encoder="process") as w:
-            w.write(frames(1)[0])
-            raise KeyError("boom")
+    with (pytest.raises(KeyError),  # the caller's own error in the middle of a video
+          VideoWriter(tmp_path / "raise.mp4", 30.0, (64, 48), encoder="process") as w):
+        w.write(frames(1)[0])
+        raise KeyError("boom")
     assert my_segments() == [] and leftovers(tmp_path) == ["ok.mp4"]
     bufs = FrameBuffers(2, 8, 8)
     assert len(my_segments()) == 2
@@ -206,7 +211,7 @@ def test_shared_memory_released_on_every_path(tmp_path: Path):
 
 @needs_dev_shm
 def test_stale_segments_of_dead_runs_are_removed():
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], check=True, capture_output=True, text=True)
     dead_pid = int(dead.stdout)
     alive_pid = os.getppid()
     made = []
