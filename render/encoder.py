@@ -45,7 +45,7 @@ class EncoderFailure:
 class ProcessEncoder:
     """``buffers`` shared RGB frames and a process encoding them to ``path`` in format ``fmt``."""
 
-    def __init__(self, path: str, fmt: VideoFormat, fps: float, size: tuple[int, int], buffers: int = 4) -> None:
+    def __init__(self, path: str, fmt: VideoFormat, fps: float, size: tuple[int, int], buffers: int = 8) -> None:
         w, h = size
         self._buffers = FrameBuffers(buffers, w, h)
         self.frames: list[np.ndarray] = self._buffers.frames
@@ -62,9 +62,8 @@ class ProcessEncoder:
         except BaseException:
             self._buffers.release()
             raise
-        self.opened = self._expect("opened") == "1"
-        if not self.opened and self.error is None:
-            self._expect("closed")  # the reason follows as an error line
+        # not waiting for "opened": the renderer fills the free buffers while the child imports
+        # PyAV and NumPy (~0.5 s); a failure to open arrives as an error line when it is first read
 
     def _expect(self, kind: str) -> str | None:
         """Read messages until one of ``kind``; buffers freed meanwhile are kept. None after an error."""

@@ -69,7 +69,7 @@ class VideoWriter:
     """
 
     def __init__(self, path: str | Path, fps: float, size: tuple[int, int], *, codec: str | None = None,
-                 buffers: int = 4, encoder: str = "auto") -> None:
+                 buffers: int = 8, encoder: str = "auto") -> None:
         width, height = int(size[0]), int(size[1])
         if width <= 0 or height <= 0 or width % 2 or height % 2:
             raise VideoError(f"{Path(path).name}: video size must be positive and even (yuv420 halves it), "
@@ -102,10 +102,6 @@ class VideoWriter:
         try:
             if self.encoder == "process":
                 self._proc = ProcessEncoder(str(self._tmp), self.format, self.fps, self.size, self.n_buffers)
-                if not self._proc.opened:
-                    error = self._proc.error or EncoderFailure("the encoder did not start")
-                    self._proc.close(abort=True)
-                    raise _failure(self.path, error)
                 self._slot = {id(f): k for k, f in enumerate(self._proc.frames)}
             else:
                 self._start_thread(self._tmp)

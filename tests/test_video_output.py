@@ -195,7 +195,7 @@ def test_killed_encoder_process(tmp_path: Path):
 @needs_dev_shm
 def test_shared_memory_released_on_every_path(tmp_path: Path):
     with VideoWriter(tmp_path / "ok.mp4", 30.0, (64, 48), encoder="process") as w:
-        assert len(my_segments()) == 4
+        assert len(my_segments()) == w.n_buffers == 8
         w.write(frames(1)[0])
     assert my_segments() == []
     with (pytest.raises(KeyError),  # the caller's own error in the middle of a video
