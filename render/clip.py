@@ -21,7 +21,7 @@ from render.follow import follow_poses, framing_distance, smooth_path
 from render.gl import Renderer, View
 from render.hud import draw_text, hud_lines
 from render.light import DirectionalLight
-from render.residual_strip import StripBox, draw_residual_strip
+from render.residual_strip import StripBox, draw_residual_strip, strip_chart
 from render.scene import Group
 from render.views import MarkerStyle, MarkerView, SkeletonStyle, SkeletonView, TrailView
 
@@ -213,6 +213,7 @@ class ClipRenderer:
                               f"the spec {spec.width}x{spec.height}")
         self.n_source_frames = max(p.n_frames for p in panels)
         self._rms = [p.frame_rms() for p in panels]
+        self._strip: np.ndarray | None = None
 
     def close(self) -> None:
         """Release the renderer's GPU objects if this clip created it."""
@@ -270,7 +271,10 @@ class ClipRenderer:
         if k is not None and rms is not None and self.spec.residual_strip and len(rms) > 1:
             sw, sh = int(0.42 * pw), max(24, int(0.12 * h))
             box = StripBox(k * pw + pw - sw - 12, h - sh - 12, sw, sh)
-            draw_residual_strip(image, rms, f, box, threshold=self.scenes[k].panel.rms_threshold)
+            thr = self.scenes[k].panel.rms_threshold
+            if self._strip is None:  # the card and curve, drawn once (values in mm, as shown)
+                self._strip = strip_chart(rms * 1000.0, (sw, sh), threshold=None if thr is None else thr * 1000.0)
+            draw_residual_strip(image, rms, f, box, threshold=thr, chart=self._strip)
 
     def output_frames(self, first: int = 0, last: int | None = None) -> range:
         """The output frames (for :func:`render_video`) showing source frames ``first..last`` (inclusive,

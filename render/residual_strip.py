@@ -2,7 +2,9 @@
 
 Drawn in a corner of the frame by :class:`render.clip.ClipRenderer` when a panel has per-frame RMS
 values: the whole curve over the clip (gaps where a value is NaN), a dashed line at the threshold
-if one is given, a cursor at the frame shown, and the axis maximum in millimetres.
+if one is given, a cursor at the frame shown, and the axis maximum in millimetres. The card and
+the curve are the same in every frame (:func:`strip_chart`, drawn once); a frame adds the cursor
+and the label.
 """
 
 from __future__ import annotations
@@ -11,7 +13,7 @@ from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["StripBox", "draw_residual_strip", "strip_points", "strip_scale"]
+__all__ = ["StripBox", "draw_residual_strip", "strip_chart", "strip_points", "strip_scale"]
 
 
 class StripBox(NamedTuple):
@@ -52,11 +54,41 @@ def _runs(ok: np.ndarray) -> list[tuple[int, int]]:
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1), strict=True))
 
 
+def strip_chart(values: np.ndarray, size: tuple[int, int], *, threshold: float | None = None,
+                unit: str = "mm") -> np.ndarray:
+    """The still part of the chart, ``(height, width, 3) uint8`` RGB for ``size = (width, height)``:
+    an opaque light card, its frame, the curve of ``values (F,)`` (gaps at NaN) and the dashed
+    ``threshold`` line, all in the unit of ``values``. Drawn once per clip; each frame copies it."""
+    import cv2
+
+    from render.hud import draw_text
+
+    w, h = size
+    card = np.full((h, w, 3), 250, np.uint8)
+    cv2.rectangle(card, (0, 0), (w - 1, h - 1), (150, 150, 155), 1)
+    box = StripBox(0, 0, w, h)
+    top = strip_scale(values, threshold)
+    pts = strip_points(values, box, top)
+    for a, b in _runs(np.isfinite(np.asarray(values, dtype=float))):
+        poly = np.round(pts[a:b] * 4).astype(np.int32)  # 2 fractional bits: smooth antialiased lines
+        cv2.polylines(card, [poly], False, (40, 90, 200), 1, cv2.LINE_AA, shift=2)
+    if threshold is not None:
+        ty = round(strip_points(np.array([threshold]), box, top)[0, 1])
+        for sx in range(0, w, 8):
+            cv2.line(card, (sx, ty), (min(sx + 4, w - 1), ty), (200, 60, 40), 1)
+    draw_text(card, [f"{top:.0f} {unit}"], origin=(3, 1), scale=max(0.3, h / 300.0), outline=None,
+              color=(110, 110, 115))  # the axis: 0 at the bottom edge, this at the top
+    return card
+
+
 def draw_residual_strip(image: np.ndarray, values: np.ndarray, frame: int, box: StripBox, *,
                         threshold: float | None = None, label: str = "marker RMS", unit: str = "mm",
-                        scale: float = 1000.0) -> np.ndarray:
+                        scale: float = 1000.0, chart: np.ndarray | None = None) -> np.ndarray:
     """Draw the strip chart of ``values (F,)`` (metres, shown in ``unit`` = values x ``scale``) into
-    ``image (H, W, 3) uint8`` RGB in place, with a cursor at ``frame``; returns ``image``."""
+    ``image (H, W, 3) uint8`` RGB in place, with a cursor at ``frame``; returns ``image``.
+
+    ``chart`` is :func:`strip_chart` of the scaled values at the box's size, if already drawn.
+    """
     import cv2
 
     from render.hud import draw_text
@@ -65,18 +97,16 @@ def draw_residual_strip(image: np.ndarray, values: np.ndarray, frame: int, box: 
     thr = None if threshold is None else threshold * scale
     top = strip_scale(v, thr)
     x, y, w, h = box
-    region = image[y:y + h, x:x + w]
-    cv2.addWeighted(region, 0.35, region, 0.0, 0.65 * 250, dst=region)  # a light, translucent card
-    cv2.rectangle(image, (x, y), (x + w - 1, y + h - 1), (150, 150, 155), 1)
+    if chart is None:
+        chart = strip_chart(v, (w, h), threshold=thr, unit=unit)
+    # clipped to the image: a box partly outside draws its visible part
+    x0, y0 = max(x, 0), max(y, 0)
+    x1, y1 = min(x + w, image.shape[1]), min(y + h, image.shape[0])
+    if x1 <= x0 or y1 <= y0:
+        return image
+    image[y0:y1, x0:x1] = chart[y0 - y:y1 - y, x0 - x:x1 - x]
     pts = strip_points(v, box, top)
     ok = np.isfinite(v)
-    for a, b in _runs(ok):
-        poly = np.round(pts[a:b] * 4).astype(np.int32)  # 2 fractional bits: smooth antialiased lines
-        cv2.polylines(image, [poly], False, (40, 90, 200), 1, cv2.LINE_AA, shift=2)
-    if thr is not None:
-        ty = round(strip_points(np.array([thr]), box, top)[0, 1])
-        for sx in range(x, x + w, 8):
-            cv2.line(image, (sx, ty), (min(sx + 4, x + w - 1), ty), (200, 60, 40), 1)
     f = int(np.clip(frame, 0, len(v) - 1))
     cx = round(pts[f, 0])
     cv2.line(image, (cx, y), (cx, y + h - 1), (30, 30, 35), 1)
@@ -84,8 +114,7 @@ def draw_residual_strip(image: np.ndarray, values: np.ndarray, frame: int, box: 
         cv2.circle(image, (cx, round(pts[f, 1])), 3, (30, 30, 35), -1, cv2.LINE_AA)
     text_scale = max(0.35, h / 220.0)
     now = "--" if not ok[f] else f"{v[f]:.1f}"
-    text = f"{label} {now} {unit}  (axis 0-{top:.0f} {unit}"
-    text += f", dashed: threshold {thr:.0f} {unit})" if thr is not None else ")"
+    text = f"{label} {now} {unit}" + (f"  (threshold {thr:.0f}, dashed)" if thr is not None else "")
     (_, th), base = cv2.getTextSize(text, cv2.FONT_HERSHEY_SIMPLEX, text_scale, max(1, round(text_scale * 1.6)))
     draw_text(image, [text], origin=(x, max(0, y - th - 2 * base - 4)), scale=text_scale)
     return image
