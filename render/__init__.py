@@ -81,6 +81,8 @@ if TYPE_CHECKING:
         save_png,
         write_video,
     )
+    from render.video_check import check_video
+    from render.video_format import VideoFormatWarning, video_format
     from render.views import (
         MarkerStyle,
         MarkerView,
@@ -156,6 +158,9 @@ _EXPORTS: dict[str, str] = {
     'read_video_info': 'render.video',
     'save_png': 'render.video',
     'write_video': 'render.video',
+    'check_video': 'render.video_check',
+    'video_format': 'render.video_format',
+    'VideoFormatWarning': 'render.video_format',
     'MarkerStyle': 'render.views',
     'MarkerView': 'render.views',
     'SkeletonStyle': 'render.views',
@@ -180,6 +185,7 @@ __all__ = [
     "Panel", "ClipSpec", "ClipRenderer", "render_video", "draw_text", "hud_lines",
     # output
     "VideoWriter", "write_video", "read_video_info", "save_png", "load_png", "contact_sheet",
+    "check_video", "video_format", "VideoFormatWarning",
     # examples
     "Car", "robot_arm_pose", "RobotArmScene", "SkeletonScene", "demo_walk",
     # errors

@@ -15,6 +15,7 @@ only then renamed. Any failure -- the encoder's, the disk's (``ENOSPC``), the ch
 from __future__ import annotations
 
 import contextlib
+import errno
 import queue
 import sys
 import threading
@@ -95,6 +96,8 @@ class VideoWriter:
         self._thread: threading.Thread | None = None
 
     def __enter__(self) -> Self:
+        if self.path.is_dir():  # found now, not after the whole clip has been rendered
+            raise write_error(self.path, IsADirectoryError(errno.EISDIR, "Is a directory"))
         try:
             self._tmp = self._stack.enter_context(atomic_path(self.path))
         except OSError as exc:
