@@ -52,12 +52,14 @@ def resample_nearest(positions: np.ndarray, from_rate: float, to_rate: float, n_
 
 
 def panel_from_motion(motion: Any, *, title: str = "", markers: Any = None, model_markers: np.ndarray | None = None,
-                      rms: np.ndarray | None = None, trail_joints: tuple[int, ...] = (),
-                      style: SkeletonStyle | None = None) -> Panel:
+                      rms: np.ndarray | None = None, rms_threshold: float | None = None,
+                      trail_joints: tuple[int, ...] = (), style: SkeletonStyle | None = None) -> Panel:
     """A :class:`Panel` from a :class:`mocap.motion.Motion`, optionally with markers.
 
     ``markers`` is a :class:`mocap.markers.Trajectories` (resampled to the motion's rate by nearest
-    frame) or an ``(F, M, 3)`` array at the motion's rate.
+    frame) or an ``(F, M, 3)`` array at the motion's rate. ``rms (F,)`` and ``rms_threshold`` (metres,
+    e.g. :func:`report_rms` and :func:`report_rms_threshold` of a fit report) feed the HUD and the
+    residual strip; ``rms`` must have one value per frame of the motion.
     """
     world = motion.world_transforms()
     pos = None
@@ -66,7 +68,7 @@ def panel_from_motion(motion: Any, *, title: str = "", markers: Any = None, mode
             pos = resample_nearest(markers.positions, markers.rate, motion.rate, motion.n_frames)
         else:
             pos = np.asarray(markers, dtype=float)
-    return Panel(title, world, np.asarray(motion.skeleton.parents), pos, model_markers, rms,
+    return Panel(title, world, np.asarray(motion.skeleton.parents), pos, model_markers, rms, rms_threshold,
                  skeleton_style=style or SkeletonStyle(), trail_joints=trail_joints)
 
 
