@@ -16,10 +16,12 @@ from render.joint_tree import JointTree
 from render.views import SkeletonStyle, SkeletonView
 
 __all__ = [
+    "REPORT_RMS_KEYS",
     "joint_tree",
     "panel_from_motion",
     "panel_from_trajectories",
     "report_rms",
+    "report_rms_threshold",
     "resample_nearest",
     "skeleton_view",
 ]
@@ -49,12 +51,14 @@ def resample_nearest(positions: np.ndarray, from_rate: float, to_rate: float, n_
 
 
 def panel_from_motion(motion: Any, *, title: str = "", markers: Any = None, model_markers: np.ndarray | None = None,
-                      rms: np.ndarray | None = None, trail_joints: tuple[int, ...] = (),
-                      style: SkeletonStyle | None = None) -> Panel:
+                      rms: np.ndarray | None = None, rms_threshold: float | None = None,
+                      trail_joints: tuple[int, ...] = (), style: SkeletonStyle | None = None) -> Panel:
     """A :class:`Panel` from a :class:`mocap.motion.Motion`, optionally with markers.
 
     ``markers`` is a :class:`mocap.markers.Trajectories` (resampled to the motion's rate by nearest
-    frame) or an ``(F, M, 3)`` array at the motion's rate.
+    frame) or an ``(F, M, 3)`` array at the motion's rate. ``rms (F,)`` and ``rms_threshold`` (metres,
+    e.g. :func:`report_rms` and :func:`report_rms_threshold` of a fit report) feed the HUD and the
+    residual strip; ``rms`` must have one value per frame of the motion.
     """
     world = motion.world_transforms()
     pos = None
@@ -63,7 +67,7 @@ def panel_from_motion(motion: Any, *, title: str = "", markers: Any = None, mode
             pos = resample_nearest(markers.positions, markers.rate, motion.rate, motion.n_frames)
         else:
             pos = np.asarray(markers, dtype=float)
-    return Panel(title, world, np.asarray(motion.skeleton.parents), pos, model_markers, rms,
+    return Panel(title, world, np.asarray(motion.skeleton.parents), pos, model_markers, rms, rms_threshold,
                  skeleton_style=style or SkeletonStyle(), trail_joints=trail_joints)
 
 
@@ -72,20 +76,37 @@ def panel_from_trajectories(trajectories: Any, *, title: str = "") -> Panel:
     return Panel(title, markers=trajectories.positions)
 
 
+#: Keys of per-frame marker RMS lists (millimetres) in the project's reports: ``retarget fit`` writes
+#: ``marker_rms_mm``, calibration reports ``residuals.per_frame_rms_mm``.
+REPORT_RMS_KEYS = ("marker_rms_mm", "per_frame_rms_mm")
+
+
 def report_rms(report: dict) -> np.ndarray | None:
     """Per-frame marker RMS ``(F,)`` metres from a fit or calibration report (JSON as a dict).
 
-    Looks for a ``per_frame_rms_mm`` list anywhere in the report (``report["residuals"]
-    ["per_frame_rms_mm"]`` in calibration reports); null entries become NaN. None if there is none.
+    Takes the first list found under one of :data:`REPORT_RMS_KEYS`, breadth first (a fit report's
+    top-level ``marker_rms_mm``; a calibration report's ``residuals.per_frame_rms_mm``); a key whose
+    value is not a list (``marker_rms_mm`` as a summary object or a number, in other reports) is
+    skipped. Null entries become NaN. None if there is no such list.
     """
-    stack = [report]
-    while stack:
-        node = stack.pop()
+    queue: list[Any] = [report]
+    while queue:
+        node = queue.pop(0)
         if isinstance(node, dict):
-            if isinstance(node.get("per_frame_rms_mm"), list):
-                vals = [np.nan if v is None else float(v) for v in node["per_frame_rms_mm"]]
-                return np.asarray(vals) / 1000.0
-            stack.extend(node.values())
+            for key in REPORT_RMS_KEYS:
+                vals = node.get(key)
+                if isinstance(vals, list) and all(v is None or isinstance(v, (int, float)) for v in vals):
+                    return np.array([np.nan if v is None else float(v) for v in vals]) / 1000.0
+            queue.extend(v for v in node.values() if isinstance(v, (dict, list)))
         elif isinstance(node, list):
-            stack.extend(v for v in node if isinstance(v, (dict, list)))
+            queue.extend(v for v in node if isinstance(v, (dict, list)))
+    return None
+
+
+def report_rms_threshold(report: dict) -> float | None:
+    """The fit's RMS threshold in metres (``thresholds.rms_mm`` of a fit report), or None."""
+    thresholds = report.get("thresholds") if isinstance(report, dict) else None
+    value = thresholds.get("rms_mm") if isinstance(thresholds, dict) else None
+    if isinstance(value, (int, float)) and np.isfinite(value) and value > 0:
+        return float(value) / 1000.0
     return None
