@@ -3,7 +3,7 @@
 The capture is synthetic, with ground truth: ``mocap.synth``'s walk (or ``--kind run``) of the
 ``human`` rig, ``--frames`` frames at 120 Hz, σ = 2 mm Gaussian noise per coordinate and 5 % of the
 samples missing in gaps (``--clean`` for neither; ``--source own`` for the simpler generator of the
-IK tests, ``tests/test_ik_synthetic.py``). Each variant fits the same capture; the table gives frames per second (wall
+IK tests, ``tests/support/ik_captures.py``). Each variant fits the same capture; the table gives frames per second (wall
 clock, and per second of this process's CPU time — the fair figure when the machine is shared), the
 mean joint-angle error against the truth, the mean joint-centre error, the marker RMS, iterations per
 frame and the failing frames. One-off costs (building the CasADi graph, gcc, IPOPT's set-up) are listed
@@ -51,7 +51,7 @@ DEFAULT_VARIANTS = "lm,lm-1pass,lm-huber,lm-vm,ipopt,ipopt-warm,ipopt-jit,sqp,dl
 
 
 def make_capture(frames: int, kind: str, clean: bool, seed: int, source: str = "synth"):
-    from test_ik_synthetic import capture, gait_q, human
+    from support.ik_captures import capture, gait_q, human
 
     sk, ms = human()
     noise, gaps = (0.0, 0.0) if clean else (2.0, 0.05)

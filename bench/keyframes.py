@@ -24,7 +24,7 @@ ROOT = Path(__file__).resolve().parents[1]
 def motions(quick: bool):
     """``[(name, Motion, contacts)]``: the synthetic walk, then the real captures."""
     sys.path.insert(0, str(ROOT / "tests"))
-    from test_keyframes_motions import bvh_files, load_bvh, make_motion, synth_motions
+    from support.keyframe_motions import bvh_files, load_bvh, make_motion, synth_motions
 
     out = []
     synth = {n: (m, c) for n, m, c in synth_motions(rate=120.0, seconds=6.0)}

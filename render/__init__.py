@@ -82,7 +82,7 @@ if TYPE_CHECKING:
         write_video,
     )
     from render.video_check import check_video
-    from render.video_format import VideoFormatWarning, video_format
+    from render.video_format import VideoFormatWarning
     from render.views import (
         MarkerStyle,
         MarkerView,
@@ -159,7 +159,6 @@ _EXPORTS: dict[str, str] = {
     'save_png': 'render.video',
     'write_video': 'render.video',
     'check_video': 'render.video_check',
-    'video_format': 'render.video_format',
     'VideoFormatWarning': 'render.video_format',
     'MarkerStyle': 'render.views',
     'MarkerView': 'render.views',
@@ -246,7 +245,6 @@ __all__ = [
     "sphere",
     "table_drawlist",
     "table_to_scene",
-    "video_format",
     "world_from_local",
     "write_video",
 ]

@@ -92,7 +92,7 @@ def test_kill_and_resume(tmp_path):
 
 
 def test_dask_cluster_gives_the_same_outputs_as_the_process_pool(tmp_path):
-    distributed = pytest.importorskip("distributed")
+    import distributed
     make_clips(tmp_path / "in", 3)
     jobs_local = discover_clips([str(tmp_path / "in")], tmp_path / "local", target="game", steps=STEPS)
     jobs_dask = discover_clips([str(tmp_path / "in")], tmp_path / "dask", target="game", steps=STEPS)

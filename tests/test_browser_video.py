@@ -18,7 +18,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from render_fixtures import gl, gl_ctx  # noqa: F401  (fixtures)
 
 from render.video_format import VideoFormatWarning
 

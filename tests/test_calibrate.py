@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from support.poses import random_poses
 
 from mocap import SpecificationError, load_rig
 from mocap.kinematics import (
@@ -54,24 +55,6 @@ def synthetic_subject(rng, spread=0.15, misplace=0.02, rig=RIG):
     true = MarkerSet(skeleton, tuple(MarkerSpec(m.name, m.joint, tuple(o), m.weight)
                                      for m, o in zip(rig.markers.markers, nominal + d)))
     return true, seg
-
-
-def random_poses(skeleton, rng, frames, *, knots=None, amplitude=0.8):
-    """Smooth random poses inside the limits (a range-of-motion-like trial), turning on the spot."""
-    from scipy.interpolate import CubicSpline
-
-    knots = knots or max(4, frames // 50)
-    lo = np.maximum(np.where(np.isfinite(skeleton.lower), skeleton.lower, 0.0), -1.9)
-    hi = np.minimum(np.where(np.isfinite(skeleton.upper), skeleton.upper, 0.0), 1.9)
-    mid = 0.5 * (lo + hi)
-    t = np.linspace(0.0, 1.0, frames)
-    q = CubicSpline(np.linspace(0, 1, knots), mid + amplitude * (rng.uniform(lo, hi, (knots, skeleton.n_dofs)) - mid))(t)
-    q = np.clip(q, skeleton.lower, skeleton.upper)
-    root = skeleton.dof_slice(skeleton.roots[0])
-    q[:, root] = 0.0
-    q[:, root.start:root.start + 2] = np.stack([0.3 * np.sin(2 * np.pi * t), 0.2 * np.cos(2 * np.pi * t)], 1)
-    q[:, root.start + 3] = 0.8 * np.sin(2 * np.pi * t)
-    return q
 
 
 def capture(markers, q, rng, sigma=0.002, rate=60.0):

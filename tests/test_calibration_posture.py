@@ -12,6 +12,7 @@ import math
 
 import numpy as np
 import pytest
+from support.poses import random_poses
 
 from mocap import SpecificationError, load_rig
 from mocap.errors import FormatError
@@ -157,7 +158,6 @@ def test_the_posture_fixes_a_hand_whose_markers_are_all_misplaced():
     """The left hand's markers all turned 14° about the wrist's flexion axis: no trial can tell that from
     a wrist flexed 14° less. Without the posture the wrist's zero moves with the markers; with it (the
     subject holds the stated wrist flexion at the start) the wrist angle comes out right."""
-    from test_calibrate import random_poses
 
     from mocap.rotations import matrix_from_axis_angle
     from retarget.ik import MarkerIK
@@ -188,7 +188,6 @@ def test_the_posture_fixes_a_hand_whose_markers_are_all_misplaced():
 
 def test_a_subject_not_in_the_posture_is_warned_about():
     rng = np.random.default_rng(6)
-    from test_calibrate import random_poses
 
     q = random_poses(SK, rng, 300)
     tr = Trajectories(RIG.markers.names, RIG.markers.positions(q) + rng.normal(0, 0.001, (300, 41, 3)), 60.0)
@@ -213,7 +212,6 @@ def test_a_trial_that_does_not_start_still_does_not_get_the_posture():
 def test_a_high_rate_trial_that_starts_still_gets_the_posture():
     """At 240 Hz a 0.5 s hold is 120 frames: the hold is judged by its length, not by how many of its
     frames are chosen (30)."""
-    from test_calibrate import random_poses
 
     rng = np.random.default_rng(9)
     q = random_poses(SK, rng, 720)

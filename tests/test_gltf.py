@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from test_keyframes_motions import bvh_files, load_bvh, make_motion
+from support.keyframe_motions import bvh_files, load_bvh, make_motion
 
 from mocap import SpecificationError
 from mocap.errors import FormatError

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_ik_synthetic import DEG, add_spikes, capture, gait_q, human, random_q
+from support.ik_captures import DEG, add_spikes, capture, gait_q, human, random_q
 
 from mocap.errors import SpecificationError
 from mocap.kinematics import joint_positions
@@ -26,9 +26,9 @@ def synth_capture(motion: str, *, noise_mm: float = 0.0, gaps: float = 0.0, fram
     """``(trajectories, q_true)`` of a ``mocap.synth`` capture of the human rig itself (planted feet)."""
     key = (motion, noise_mm, gaps, frames, seed)
     if key not in _SYNTH_CACHE:
+        import mocap.synth as synth
         from mocap.rigs import load_rig
 
-        synth = pytest.importorskip("mocap.synth", reason="mocap.synth (captures with ground truth) is absent")
         spec = synth.CaptureSpec(motion=synth.MotionSpec(motion, seconds=(frames - 1) / RATE, rate=RATE),
                                  subject=load_rig("human"),
                                  artifacts=synth.ArtifactSpec(noise_mm=noise_mm, gap_fraction=gaps))

@@ -6,8 +6,9 @@ import json
 
 import numpy as np
 import pytest
-from test_ik_synthetic import capture, gait_q, human
+from support.ik_captures import capture, gait_q, human
 
+import mocap.io as io
 from mocap.errors import FormatError
 from mocap.markers import Trajectories
 from mocap.markersets.toml_file import read_marker_set_file
@@ -16,7 +17,6 @@ from retarget.cli import main
 
 RATE = 120.0
 
-io = pytest.importorskip("mocap.io", reason="the file formats (mocap.io) are another module; not there yet")
 
 
 def q_from_written_bvh(motion, skeleton) -> np.ndarray:

@@ -67,7 +67,7 @@ def test_retarget_exports_resolve_lazily():
 
 
 def test_report_plots_are_written(tmp_path):
-    from test_ik_synthetic import capture, gait_q, human
+    from support.ik_captures import capture, gait_q, human
 
     from retarget.ik import MarkerIK
     from retarget.ik.report import PLOT_NAMES, plot_report, write_report

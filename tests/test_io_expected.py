@@ -36,9 +36,9 @@ def test_expected_json_covers_every_real_file():
 
 
 def test_copies_are_the_shared_files():
-    shared = Path("/work/shared/data/real")
+    shared = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"  # ../shared beside the repo
     if not shared.exists():
-        pytest.skip("the shared data folder is not on this machine (the copies are what the tests use)")
+        pytest.skip(f"{shared} is not beside this checkout (CI and the developers' machines have it)")
     for key in EXPECTED:
         assert (REAL / key).read_bytes() == (shared / key).read_bytes(), key
 

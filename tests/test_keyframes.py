@@ -8,7 +8,7 @@ import itertools
 
 import numpy as np
 import pytest
-from test_keyframes_motions import MOTION_NAMES, make_motion, synth_motions
+from support.keyframe_motions import MOTION_NAMES, make_motion, synth_motions
 
 import retarget.keyframes as kf
 from mocap import Dof, Motion, Skeleton, SpecificationError
@@ -64,10 +64,7 @@ def test_optimal_holds_the_bound_and_never_needs_more_keys_than_greedy(name, int
 
 @pytest.fixture(scope="module")
 def synth():
-    motions = synth_motions(seconds=2.0)
-    if not motions:
-        pytest.skip("mocap.synth has no public interface yet; tests/test_keyframes_motions.py stands in for it")
-    return motions
+    return synth_motions(seconds=2.0)
 
 
 @pytest.mark.parametrize("interp", ["slerp", "cubic"])
@@ -83,8 +80,6 @@ def walk(request):
     """The synthetic walk at 120 Hz (4 s) and its contacts: mocap.synth's and the test suite's own."""
     if request.param == "synth":
         motions = {n: (m, c) for n, m, c in synth_motions(seconds=4.0)}
-        if "walk" not in motions:
-            pytest.skip("mocap.synth has no public interface yet")
         return motions["walk"]
     return make_motion("walk", rate=120.0)
 

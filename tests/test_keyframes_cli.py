@@ -4,14 +4,12 @@ import json
 
 import numpy as np
 import pytest
-from test_keyframes_motions import bvh_files, io_available, load_bvh
+from support.keyframe_motions import bvh_files, load_bvh
 
 from retarget.cli import keys as keys_cmd
 from retarget.cli import main
 
-BVH = next((p for p in bvh_files() if "mocapbank" in p.name), None)
-needs_io = pytest.mark.skipif(not io_available() or BVH is None,
-                              reason="needs mocap.io.load/save and tests/data/real/bvh/bvhpython_test_mocapbank.bvh")
+BVH = next(p for p in bvh_files() if "mocapbank" in p.name)  # a real file copied into tests/data
 
 
 def test_command_module_interface():
@@ -19,7 +17,6 @@ def test_command_module_interface():
     assert callable(keys_cmd.add_arguments) and callable(keys_cmd.run)
 
 
-@needs_io
 @pytest.mark.parametrize("ext", [".glb", ".gltf", ".json"])
 def test_outputs_and_report(tmp_path, ext, capsys):
     out = tmp_path / f"keys{ext}"
@@ -37,7 +34,6 @@ def test_outputs_and_report(tmp_path, ext, capsys):
     assert not list(tmp_path.glob(".tmp-*"))
 
 
-@needs_io
 def test_bvh_output_is_the_reconstruction_at_the_original_rate(tmp_path):
     from mocap.io import load
     from retarget.keyframes import extract_keyframes
@@ -57,7 +53,6 @@ def test_bvh_output_is_the_reconstruction_at_the_original_rate(tmp_path):
     assert report["uniform_keys"] >= report["keys"]
 
 
-@needs_io
 def test_bad_input_exits_2(tmp_path, capsys):
     assert main(["keys", str(tmp_path / "missing.bvh"), "-o", str(tmp_path / "x.glb")]) == 2
     assert "missing.bvh" in capsys.readouterr().err

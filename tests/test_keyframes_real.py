@@ -6,7 +6,7 @@ kinematics, compare every joint (root included) and leaf tip with the capture.
 
 import numpy as np
 import pytest
-from test_keyframes_motions import bvh_files, load_bvh
+from support.keyframe_motions import bvh_files, load_bvh
 
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from retarget.keyframes import extract_keyframes, measurement_points

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_transfer_support import REAL_BVH, real_bvh
+from support.transfer_motions import REAL_BVH, real_bvh
 
 from mocap.errors import FormatError, SpecificationError
 from mocap.rigs import load_rig
@@ -76,14 +76,12 @@ def test_identical_skeletons_map_every_joint():
     assert m.as_dict() == {n: n for n in sk.joint_names}
 
 
-@pytest.mark.skipif(not REAL_BVH, reason="tests/data/real/bvh not present")
 @pytest.mark.parametrize("name", REAL_BVH)
 def test_every_real_bvh_is_labelled_automatically(name):
     labels = label_joints(real_bvh(name, frames=2).skeleton)
     assert set(labels) == set(LABELS), sorted(set(LABELS) - set(labels))
 
 
-@pytest.mark.skipif("cmu_131_01_3dsmax_scaled_m.bvh" not in REAL_BVH, reason="file not present")
 def test_collar_makes_shoulder_the_upper_arm():
     labels = label_joints(real_bvh("cmu_131_01_3dsmax_scaled_m.bvh", frames=2).skeleton)
     assert labels["clavicle_l"] == "LeftCollar" and labels["shoulder_l"] == "LeftShoulder"

@@ -8,10 +8,9 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import nbclient  # dev dependencies (pip install -e '.[dev]'), installed by the test command
+import nbformat
 import pytest
-
-nbformat = pytest.importorskip("nbformat", reason="nbformat is a dev dependency (pip install -e '.[dev]')")
-nbclient = pytest.importorskip("nbclient", reason="nbclient is a dev dependency (pip install -e '.[dev]')")
 
 ROOT = Path(__file__).resolve().parents[1]
 NOTEBOOK = ROOT / "notebooks" / "skeleton_fitting.ipynb"

@@ -7,7 +7,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from render_fixtures import gl, gl_ctx  # noqa: F401  (fixtures)
 
 from render.camera import Intrinsics, PinholeCamera
 from render.clip import ClipRenderer, ClipSpec, Panel

@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from render_fixtures import gl, gl_ctx  # noqa: F401  (fixtures)
 
 from render.adapters import report_rms, report_rms_threshold
 from render.errors import RenderError

@@ -162,8 +162,8 @@ def test_scene_graph_world_equals_forward_kinematics():
 
 
 def test_scene_graph_matches_mocap_kinematics():
-    kin = pytest.importorskip("mocap.kinematics", reason="mocap.kinematics not available")
-    rigs = pytest.importorskip("mocap.rigs", reason="mocap.rigs not available")
+    import mocap.kinematics as kin
+    import mocap.rigs as rigs
     from render.adapters import joint_tree
 
     rng = np.random.default_rng(3)

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import dataclasses
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 import pytest
-from render_fixtures import gl, gl_ctx  # noqa: F401  (fixtures)
 
 from render.errors import VideoError
 from render.hud import draw_text, hud_lines
@@ -96,9 +94,6 @@ def test_hud_text():
     assert (img < 100).any()
 
 
-HAVE_IO = importlib.util.find_spec("mocap.io") is not None and importlib.util.find_spec("mocap.rigs") is not None
-
-
 def write_bvh(path: Path, frames: int = 20) -> Path:
     from mocap.io import save
     from mocap.motion import Motion
@@ -115,7 +110,6 @@ def write_bvh(path: Path, frames: int = 20) -> Path:
 
 
 @pytest.mark.gl
-@pytest.mark.skipif(not HAVE_IO, reason="mocap.io (the BVH reader) or mocap.rigs is not available")
 def test_retarget_render_command(tmp_path: Path, gl):  # noqa: F811
     from retarget.cli import main
 
@@ -149,7 +143,6 @@ def test_retarget_render_command(tmp_path: Path, gl):  # noqa: F811
     assert read_video_info(out).n_frames == 20
 
 
-@pytest.mark.skipif(not HAVE_IO, reason="mocap.io (the BVH reader) or mocap.rigs is not available")
 def test_retarget_render_command_errors(tmp_path: Path, capsys):
     from retarget.cli import main
 

@@ -6,6 +6,7 @@ import time
 import numpy as np
 import pytest
 
+import mocap.io as io
 from mocap import synth
 from mocap.errors import FormatError, SpecificationError
 from mocap.kinematics import attached_point_positions, forward_kinematics
@@ -72,7 +73,6 @@ def test_clean_capture_is_forward_kinematics_of_the_truth():
 
 
 def test_clean_capture_round_trips_through_c3d_and_trc(tmp_path):
-    io = pytest.importorskip("mocap.io", reason="the file formats are another engineer's work in progress")
     traj, truth = capture("squat", 1.5)
     for ext, atol in ((".c3d", 2e-6), (".trc", 2e-6)):  # C3D stores float32 millimetres
         path = tmp_path / f"capture{ext}"

@@ -5,11 +5,10 @@ import json
 import numpy as np
 import pytest
 
+import mocap.io as io
 from mocap.rigs import rig_from_file
 from mocap.synth import Truth
 from retarget.cli import main
-
-io = pytest.importorskip("mocap.io", reason="the file formats are another engineer's work in progress")
 
 
 def test_bare_synth_writes_the_clean_truth(tmp_path, capsys):

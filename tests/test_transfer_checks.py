@@ -9,8 +9,7 @@ from importlib import resources
 import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
-from test_transfer_support import (
-    REAL_BVH,
+from support.transfer_motions import (
     angle_deg,
     bone_directions,
     real_bvh,
@@ -75,12 +74,9 @@ def test_uniformly_scaled_copy_keeps_angles_and_scales_the_root(walk, factor, gi
     assert np.abs(r.motion.q[:, ~rot] - factor * m.q[:, ~rot]).max() < 1e-6 * factor
 
 
-@pytest.mark.skipif(not REAL_BVH, reason="tests/data/real/bvh not present")
 @pytest.mark.parametrize("name", ["cmu_131_01_3dsmax_scaled_m.bvh", "animdrawings_rokoko_jesse_dance.bvh"])
 def test_bvh_identity_and_scale(name):
     """Euler channels without limits: the same rotations come back (angles equal modulo 2π)."""
-    if name not in REAL_BVH:
-        pytest.skip(f"{name} not present")
     m = real_bvh(name, frames=60)
     rot = m.skeleton.dof_is_rotation
     opts = TransferOptions(contacts=False, floor_offset=False)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import json
 
 import pytest
-from test_transfer_support import REAL_BVH, REAL_BVH_DIR, synth_motion
+from support.transfer_motions import REAL_BVH_DIR, synth_motion
 
 from mocap.io import load, save
 from mocap.motion import Motion
@@ -39,7 +39,6 @@ def test_transfer_writes_the_motion_and_the_report(walk_bvh, tmp_path, capsys, t
 
 
 @pytest.mark.slow
-@pytest.mark.skipif("bvhpython_test_mocapbank.bvh" not in REAL_BVH, reason="file not present")
 def test_transfer_to_a_bvh_skeleton_with_a_map(walk_bvh, tmp_path):
     target = REAL_BVH_DIR / "bvhpython_test_mocapbank.bvh"
     mapfile = tmp_path / "m.toml"

@@ -4,12 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_transfer_support import REAL_BVH, real_bvh, synth_motion
+from support.transfer_motions import REAL_BVH, real_bvh, synth_motion
 
 from mocap.motion import Motion
 from retarget.motion_transfer import transfer
 
-pytestmark = [pytest.mark.slow, pytest.mark.skipif(not REAL_BVH, reason="tests/data/real/bvh not present")]
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from test_transfer_support import synth_motion
+from support.transfer_motions import synth_motion
 
 from mocap.errors import SpecificationError
 from mocap.rigs import load_rig

@@ -1,25 +1,23 @@
-"""Test motions for the keyframe, interpolation and glTF tests (no tests in this module).
+"""Test motions for the keyframe, interpolation and glTF tests.
 
-* :func:`make_motion` — smooth procedural motions on the ``human`` rig with their true foot contacts:
-  ``walk`` and ``run`` (legs by planar two-link IK, stance feet planted), ``jump`` and ``sway``
-  (standing, arms waving). They stand in for :mod:`mocap.synth` until it exists; :func:`synth_motions`
-  returns the generator's own motions when it does.
-* :func:`load_bvh` — ``mocap.io.load`` when it exists, else a minimal BVH reader (Y up converted to
-  Z up, units guessed from the figure's height) so the real-file tests can run before the io package.
+* :func:`make_motion` — small procedural motions on the ``human`` rig with their true foot contacts,
+  independent of :mod:`mocap.synth`: ``walk`` and ``run`` (legs by planar two-link IK, stance feet
+  planted), ``jump`` and ``sway`` (standing, arms waving);
+* :func:`synth_motions` — every motion of :mod:`mocap.synth` with its true contacts;
+* :func:`bvh_files`, :func:`load_bvh` — the real BVH files copied into ``tests/data/real/bvh``.
 """
 
 from __future__ import annotations
 
-import importlib
-import importlib.util
 from pathlib import Path
 
 import numpy as np
 
-from mocap import Dof, Motion, Skeleton, load_rig
-from mocap.units import ZUP_FROM_YUP
+import mocap.synth as synth
+from mocap import Motion, load_rig
+from mocap.io import load
 
-HERE = Path(__file__).resolve().parent
+HERE = Path(__file__).resolve().parents[1]
 BVH_DIRS = (HERE / "data" / "real" / "bvh",)
 MOTION_NAMES = ("walk", "run", "jump", "sway")
 
@@ -159,16 +157,8 @@ def make_motion(name: str, *, rate: float = 120.0, duration: float | None = None
 
 
 def synth_motions(rate: float = 120.0, seconds: float = 4.0) -> list[tuple[str, Motion, np.ndarray]]:
-    """``(name, motion, contacts (F, 2))`` for every motion of :mod:`mocap.synth` (empty without it).
-
-    Uses ``mocap.synth.make_motion(MotionSpec(name, seconds, rate), rng=0)``, whose motions carry their
-    true foot contacts in ``meta["contacts"]``.
-    """
-    if importlib.util.find_spec("mocap.synth") is None:
-        return []
-    synth = importlib.import_module("mocap.synth")
-    if getattr(synth, "__file__", None) is None or not hasattr(synth, "make_motion"):
-        return []  # a package without its public interface yet
+    """``(name, motion, contacts (F, 2))`` for every motion of :mod:`mocap.synth`, whose motions carry
+    their true foot contacts in ``meta["contacts"]``."""
     out = []
     for n in synth.MOTION_NAMES:
         m = synth.make_motion(synth.MotionSpec(name=n, seconds=seconds, rate=rate), rng=0)
@@ -186,95 +176,8 @@ def bvh_files() -> list[Path]:
     return files
 
 
-def io_available() -> bool:
-    try:
-        io = importlib.import_module("mocap.io")
-    except ImportError:
-        return False
-    return callable(getattr(io, "load", None)) and callable(getattr(io, "save", None))
-
-
 def load_bvh(path: Path) -> Motion:
-    """``mocap.io.load`` if available, else :func:`read_bvh_minimal`."""
-    if io_available():
-        from mocap.io import load
-
-        m = load(path)
-        return m if isinstance(m, Motion) else m.motion
-    return read_bvh_minimal(path)
-
-
-_AXES = {"X": np.array([1.0, 0, 0]), "Y": np.array([0, 1.0, 0]), "Z": np.array([0, 0, 1.0])}
-
-
-def read_bvh_minimal(path: Path) -> Motion:
-    """A small BVH reader for tests: hierarchy, End Sites as joints, Y up → Z up, units guessed."""
-    tokens = Path(path).read_text().split()
-    pos = 0
-    joints: list[dict] = []
-    stack: list[int] = []
-
-    def take():
-        nonlocal pos
-        pos += 1
-        return tokens[pos - 1]
-
-    assert take() == "HIERARCHY"
-    while True:
-        tok = take()
-        if tok in ("ROOT", "JOINT"):
-            name = take()
-            joints.append({"name": name, "parent": stack[-1] if stack else None, "channels": []})
-            stack.append(len(joints) - 1)
-        elif tok == "End":
-            take()
-            parent = stack[-1]
-            joints.append({"name": joints[parent]["name"] + "_End", "parent": parent, "channels": []})
-            stack.append(len(joints) - 1)
-        elif tok == "OFFSET":
-            joints[stack[-1]]["offset"] = np.array([float(take()) for _ in range(3)])
-        elif tok == "CHANNELS":
-            joints[stack[-1]]["channels"] = [take() for _ in range(int(take()))]
-        elif tok == "{":
-            pass
-        elif tok == "}":
-            stack.pop()
-        elif tok == "MOTION":
-            break
-    assert take() == "Frames:"
-    n_frames = int(take())
-    assert take() == "Frame" and take() == "Time:"
-    frame_time = float(take())
-    n_ch = sum(len(j["channels"]) for j in joints)
-    data = np.array(tokens[pos:pos + n_frames * n_ch], dtype=float).reshape(n_frames, n_ch)
-    C = ZUP_FROM_YUP
-    # units: scale the rest figure to a plausible size
-    offs = np.array([j["offset"] for j in joints])
-    rest = np.zeros_like(offs)
-    for i, j in enumerate(joints):
-        rest[i] = offs[i] + (rest[j["parent"]] if j["parent"] is not None else 0)
-    height = np.ptp(rest[:, 1])
-    scale = 0.01 if height > 60 else (0.0254 if height > 25 else (1.0 if height < 3 else 1.7 / height))
-    rows = []
-    for j in joints:
-        dofs = []
-        for ch in j["channels"]:
-            axis = C @ _AXES[ch[0].upper()]
-            kind = "translation" if ch.lower().endswith("position") else "rotation"
-            dofs.append(Dof(f"{j['name']}_{ch}", kind, tuple(axis)))
-        parent = None if j["parent"] is None else joints[j["parent"]]["name"]
-        rows.append((j["name"], parent, C @ (j["offset"] * scale), None, dofs))
-    sk = Skeleton.from_parent_names(rows, name=Path(path).stem)
-    # columns in file order -> skeleton DOF order
-    file_cols = {}
-    c = 0
-    for j in joints:
-        for ch in j["channels"]:
-            file_cols[f"{j['name']}_{ch}"] = c
-            c += 1
-    cols = [file_cols[n] for n in sk.dof_names]
-    q = data[:, cols]
-    rot = sk.dof_is_rotation
-    q[:, rot] = np.radians(q[:, rot])
-    q[:, ~rot] *= scale
-    return Motion(sk, q, 1.0 / frame_time, {"source_units": f"{scale} m", "source_up": "Y"})
+    """A real BVH file as a :class:`Motion` (metres, Z up)."""
+    m = load(path)
+    assert isinstance(m, Motion), f"{path.name} holds {type(m).__name__}"
+    return m

@@ -1,4 +1,4 @@
-"""Helpers shared by the mapping and transfer tests (this module holds no tests).
+"""Helpers shared by the mapping and transfer tests.
 
 Synthetic motions come from :mod:`mocap.synth` (``generate_motion`` on the ``human`` rig, with the
 truth contacts of its sole sites); real files from ``tests/data/real/bvh``.
@@ -14,7 +14,7 @@ from mocap.kinematics import forward_kinematics
 from mocap.motion import Motion
 from mocap.rigs import load_rig
 
-REAL_BVH_DIR = Path(__file__).parent / "data" / "real" / "bvh"
+REAL_BVH_DIR = Path(__file__).resolve().parents[1] / "data" / "real" / "bvh"
 REAL_BVH = sorted(p.name for p in REAL_BVH_DIR.glob("*.bvh")) if REAL_BVH_DIR.is_dir() else []
 #: BVH files whose units the reader cannot guess (the CMU conversions: 0.0254/0.45 m per unit)
 BVH_UNITS = {"cmu_12_01_walk_cgspeed.bvh": 0.05644}
