@@ -22,8 +22,9 @@ it -- does not pay for all of them.
 
 from __future__ import annotations
 
-import importlib
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
+
+from mocap.lazy_exports import lazy_getattr
 
 if TYPE_CHECKING:
     from render.camera import Intrinsics, PinholeCamera, projection_from_intrinsics
@@ -250,13 +251,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'render' has no attribute {name!r}")
-    value = getattr(importlib.import_module(module), name)
-    globals()[name] = value  # once imported, a plain module attribute
-    return value
+__getattr__ = lazy_getattr('render', _EXPORTS, globals())
 
 
 def __dir__() -> list[str]:

@@ -6,8 +6,7 @@ only a part of the package do not pay for importing CasADi.
 
 from __future__ import annotations
 
-import importlib
-from typing import Any
+from mocap.lazy_exports import lazy_getattr
 
 #: public name -> module that defines it
 _EXPORTS = {
@@ -95,16 +94,7 @@ __all__ = [
 ]
 
 
-def __getattr__(name: str) -> Any:
-    module = _EXPORTS.get(name)
-    if module is None:
-        raise AttributeError(f"module 'retarget' has no attribute {name!r}")
-    mod = importlib.import_module(module)
-    # a module exported under its own name (``metrics``) is the module; every other name is looked up in
-    # it (``transfer`` is the function: no module of that name exists to shadow it)
-    value = mod if module == f"retarget.{name}" else getattr(mod, name)
-    globals()[name] = value
-    return value
+__getattr__ = lazy_getattr('retarget', _EXPORTS, globals())
 
 
 def __dir__() -> list[str]:

@@ -19,7 +19,7 @@ from support.transfer_motions import (
 
 from mocap.rigs import load_rig, rig_from_dict
 from mocap.units import ZUP_FROM_YUP
-from retarget import motion_metrics as mm
+from retarget import metrics as mm
 from retarget.contacts import ContactOptions, contact_phases, detect_contacts
 from retarget.motion_transfer import TransferOptions, transfer
 from retarget.motion_transfer.dof_projection import (
@@ -333,5 +333,5 @@ def test_floor_penetration_and_jitter_docstring_maths():
     assert mm.floor_penetration(x) == pytest.approx(0.004)
     rate = 50.0
     t = np.arange(20)[:, None] / rate
-    assert mm.jitter(t ** 2, rate) == pytest.approx(2.0)  # |q''| = 2 for q = t²
+    assert mm.mean_abs_acceleration(t ** 2, rate) == pytest.approx(2.0)  # |q''| = 2 for q = t²
     assert mm.rotation_difference(np.eye(3), Rotation.from_rotvec([0, 0, 0.3]).as_matrix()) == pytest.approx(0.3)

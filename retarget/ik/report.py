@@ -127,18 +127,11 @@ def plot_report(result, directory: str | Path) -> list[Path]:
     xs = np.arange(M)
     ax.bar(xs, np.nan_to_num(per_rms), color="#4C72B0", label="RMS over frames")
     ax.scatter(xs, per_max, marker="_", s=120, color="#C44E52", label="largest", zorder=3)
-    ax.axhline(o.rms_threshold * 1e3, color="#4C72B0", ls="--", lw=1, label=f"RMS threshold {o.rms_threshold * 1e3:g} mm")
-    ax.axhline(o.max_threshold * 1e3, color="#C44E52", ls="--", lw=1, label=f"max threshold {o.max_threshold * 1e3:g} mm")
+    _threshold_lines(ax, o)
     ax.set_xticks(xs, result.marker_names, rotation=90, fontsize=7)
     ax.set_ylabel("marker error (mm)")
     ax.set_title("Residual per marker")
-    ax.legend(fontsize=7, loc="upper right")
-    fig.tight_layout()
-    path = directory / PLOT_NAMES[0]
-    with atomic_path(path) as tmp:
-        fig.savefig(tmp, format="png")
-    plt.close(fig)
-    out.append(path)
+    out.append(_finish(fig, ax, directory / PLOT_NAMES[0], plt))
 
     t = result.motion.times
     rms = metrics.marker_rms(res) * 1e3
@@ -146,8 +139,7 @@ def plot_report(result, directory: str | Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(9, 3.6), dpi=110)
     ax.plot(t, rms, lw=1, color="#4C72B0", label="RMS")
     ax.plot(t, mx, lw=1, color="#C44E52", label="max")
-    ax.axhline(o.rms_threshold * 1e3, color="#4C72B0", ls="--", lw=1, label=f"RMS threshold {o.rms_threshold * 1e3:g} mm")
-    ax.axhline(o.max_threshold * 1e3, color="#C44E52", ls="--", lw=1, label=f"max threshold {o.max_threshold * 1e3:g} mm")
+    _threshold_lines(ax, o)
     bad = np.isin(result.status, ["too_few_markers", "failed"])
     if bad.any():
         ax.fill_between(t, 0, 1, where=bad, transform=ax.get_xaxis_transform(), color="0.85", label="not solved")
@@ -155,11 +147,21 @@ def plot_report(result, directory: str | Path) -> list[Path]:
     ax.set_ylabel("marker error (mm)")
     ax.set_title("Marker error over time")
     ax.set_ylim(bottom=0)
+    out.append(_finish(fig, ax, directory / PLOT_NAMES[1], plt))
+    return out
+
+
+def _threshold_lines(ax, o) -> None:
+    """The failing-frame thresholds of the options ``o`` as dashed lines, in mm."""
+    ax.axhline(o.rms_threshold * 1e3, color="#4C72B0", ls="--", lw=1, label=f"RMS threshold {o.rms_threshold * 1e3:g} mm")
+    ax.axhline(o.max_threshold * 1e3, color="#C44E52", ls="--", lw=1, label=f"max threshold {o.max_threshold * 1e3:g} mm")
+
+
+def _finish(fig, ax, path: Path, plt) -> Path:
+    """Legend, layout, an atomic PNG at ``path``; the figure closed."""
     ax.legend(fontsize=7, loc="upper right")
     fig.tight_layout()
-    path = directory / PLOT_NAMES[1]
     with atomic_path(path) as tmp:
         fig.savefig(tmp, format="png")
     plt.close(fig)
-    out.append(path)
-    return out
+    return path
