@@ -17,7 +17,21 @@ ZUP_FROM_YUP = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])
 #: The inverse: a Z-up world point (x, y, z) is written as (x, z, −y) in a Y-up file.
 YUP_FROM_ZUP = ZUP_FROM_YUP.T.copy()
 
-UP_AXES = ("Z", "Y")
+#: Up axes a file may have: Z and Y (the conventions of C3D and BVH/TRC/glTF) and the other signed axes
+#: that lab exports and rotated copies use.
+UP_AXES = ("Z", "Y", "X", "-X", "-Y", "-Z")
+
+#: For each up axis, the rotation (columns: where the file's x, y, z axes go) that stands it up as +Z.
+#: Y keeps the file's x as x (a Y-up scene stands up facing the same way); the others turn about the
+#: axis that is horizontal in both frames.
+_ZUP_FROM = {
+    "Z": np.eye(3),
+    "Y": ZUP_FROM_YUP,
+    "-Y": np.array([[1.0, 0.0, 0.0], [0.0, 0.0, 1.0], [0.0, -1.0, 0.0]]),
+    "-Z": np.array([[1.0, 0.0, 0.0], [0.0, -1.0, 0.0], [0.0, 0.0, -1.0]]),
+    "X": np.array([[0.0, 0.0, -1.0], [0.0, 1.0, 0.0], [1.0, 0.0, 0.0]]),
+    "-X": np.array([[0.0, 0.0, 1.0], [0.0, 1.0, 0.0], [-1.0, 0.0, 0.0]]),
+}
 
 
 def metres_per_unit(units: str) -> float:
@@ -29,10 +43,8 @@ def metres_per_unit(units: str) -> float:
 
 
 def zup_from_up(up: str) -> np.ndarray:
-    """Rotation taking coordinates of a file with the given up axis (``"Y"`` or ``"Z"``) to Z up."""
-    up = str(up).upper()
-    if up == "Z":
-        return np.eye(3)
-    if up == "Y":
-        return ZUP_FROM_YUP.copy()
+    """Rotation taking coordinates of a file with the given up axis (one of :data:`UP_AXES`) to Z up."""
+    up = str(up).strip().upper().replace("+", "")
+    if up in _ZUP_FROM:
+        return _ZUP_FROM[up].copy()
     raise SpecificationError(f"unsupported up axis {up!r}; use one of {', '.join(UP_AXES)}")
