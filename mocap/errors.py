@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["MocapError", "FormatError", "SpecificationError"]
+__all__ = ["MocapError", "FormatError", "SpecificationError", "MocapWarning", "FormatWarning"]
 
 
 class MocapError(Exception):
@@ -35,3 +35,16 @@ class FormatError(MocapError):
         if place:
             where += f", {place}"
         super().__init__(f"{where}: {problem}")
+
+
+class MocapWarning(UserWarning):
+    """Base class of the project's warnings: the input was used, but something in it deserves a look."""
+
+
+class FormatWarning(MocapWarning):
+    """A file was read although parts of it disagree (the header and the data, a count and the rows).
+
+    The message names the file, the place, every stated value and the one that was used::
+
+        FormatWarning: walk.trc, line 3: NumFrames says 900 but the file holds 73 data rows; read 73
+    """

@@ -8,6 +8,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.model_outputs import ModelOutputs
 from mocap.skeleton import Skeleton
 
 __all__ = ["Trajectories", "MarkerSet", "MarkerSpec", "unique_names"]
@@ -53,6 +54,9 @@ class Trajectories:
         Frame number of the first sample in the source (C3D header, TRC ``Frame#``).
     meta : dict
         Anything else worth keeping (header values, analog data, processor type).
+    model_outputs : ModelOutputs or None
+        What the file holds besides markers (Plug-in Gait angles, forces, segment axes), with the
+        same frames; ``None`` when there are none. Not counted in ``names``/``positions``.
     """
 
     names: tuple[str, ...]
@@ -63,6 +67,7 @@ class Trajectories:
     source_names: tuple[str, ...] = ()
     first_frame: int = 1
     meta: dict = field(default_factory=dict)
+    model_outputs: ModelOutputs | None = None
 
     def __post_init__(self) -> None:
         names = tuple(self.names)
@@ -80,6 +85,9 @@ class Trajectories:
         object.__setattr__(self, "positions", pos)
         object.__setattr__(self, "rate", float(self.rate))
         object.__setattr__(self, "source_names", tuple(self.source_names) or names)
+        mo = self.model_outputs
+        if mo is not None and mo.n_frames != pos.shape[0]:
+            raise SpecificationError(f"model outputs have {mo.n_frames} frames, the markers {pos.shape[0]}")
 
     @property
     def n_frames(self) -> int:
@@ -108,11 +116,12 @@ class Trajectories:
         idx = [self.index(n) for n in names]
         return Trajectories(tuple(names), self.positions[:, idx], self.rate, self.source_units,
                             self.source_up, tuple(self.source_names[i] for i in idx), self.first_frame,
-                            dict(self.meta))
+                            dict(self.meta), self.model_outputs)
 
     def frames(self, sl: slice) -> "Trajectories":
+        mo = None if self.model_outputs is None else self.model_outputs.frames(sl)
         return Trajectories(self.names, self.positions[sl], self.rate, self.source_units, self.source_up,
-                            self.source_names, self.first_frame, dict(self.meta))
+                            self.source_names, self.first_frame, dict(self.meta), mo)
 
 
 @dataclass(frozen=True)

@@ -8,6 +8,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from mocap.errors import FormatWarning
 from mocap.io import load
 from retarget.cli import main
 from retarget.commands import convert, info
@@ -43,7 +44,11 @@ def test_help_lists_both(capsys):
 
 @pytest.mark.parametrize("key", sorted(EXPECTED))
 def test_info_json_for_every_real_file(key, capsys):
-    code, out, err = run(capsys, "info", REAL / key, "--json")
+    if key == "trc/opensim_std_walking5_markers.trc":  # its Time column overrules its DataRate, with a warning
+        with pytest.warns(FormatWarning, match="Time column"):
+            code, out, err = run(capsys, "info", REAL / key, "--json")
+    else:
+        code, out, err = run(capsys, "info", REAL / key, "--json")
     assert code == 0 and err == ""
     s = json.loads(out)  # exactly one JSON object
     e = EXPECTED[key]
@@ -58,8 +63,13 @@ def test_info_json_for_every_real_file(key, capsys):
         assert s["kind"] == "markers" and s["frames"] == e["n_frames"]
         assert s["rate"] == pytest.approx(e["POINT_RATE"])
         assert (s["units"], s["up"]) == (e["units"], "Z")
-        assert s["missing_samples"] == e["invalid_samples"]
-        assert len(s["names"]) == e["POINT_USED"]
+        # markers only: a model's outputs (Plug-in Gait angles, forces, axes) are kept apart by the reader
+        t = load(REAL / key)
+        n_outputs = 0 if t.model_outputs is None else len(t.model_outputs.names)
+        assert len(s["names"]) == t.n_markers == e["POINT_USED"] - n_outputs
+        every = load(REAL / key, model_outputs=False)
+        assert int(every.missing.sum()) == e["invalid_samples"]
+        assert s["missing_samples"] == int(t.missing.sum())
     else:
         assert s["kind"] == "markers" and s["frames"] == e["n_data_rows"]
         assert (s["units"], s["up"]) == (e["header"]["Units"], "Y")
@@ -81,9 +91,11 @@ def test_info_text(capsys):
     assert "markers     40: LTH3" in out
     assert "20082 of 44120 samples missing (45.5 %)" in out and "longest gap" in out
     assert "analog      12 channels @ 2000 Hz" in out
-    code, out, _ = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc")
+    with pytest.warns(FormatWarning, match="Time column"):
+        code, out, _ = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc")
     assert "the time column does not follow the rate" in out and "--up Z" in out
-    code, out, _ = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc", "--up", "Z")
+    with pytest.warns(FormatWarning, match="Time column"):
+        code, out, _ = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc", "--up", "Z")
     assert "converted   from mm, Z up" in out and "hint" not in out
     code, out, _ = run(capsys, "info", REAL / "bvh/cmu_12_01_walk_cgspeed.bvh")
     assert "joints      38 (7 End Sites), 96 channels" in out and "outside 0.3-3" in out

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import mocap.io
-from mocap.errors import FormatError, SpecificationError
+from mocap.errors import FormatError, FormatWarning, SpecificationError
 from mocap.io import bvh, c3d, load, mot, parse_bytes, save, trc
 from mocap.markers import Trajectories
 
@@ -72,7 +72,18 @@ def test_empty_files(ext, tmp_path):
 def test_truncations(path):
     data = path.read_bytes()
     for cut in (1, 100, 511, 600, len(data) // 3, len(data) // 2, len(data) - 600):
+        if path.suffix == ".c3d" and cut == len(data) - 600:
+            continue  # the last frame missing is read with a warning (test_c3d_short_data_section_...)
         raises_at(data[:cut], path.suffix)
+
+
+def test_c3d_short_data_section_reads_the_whole_frames_and_warns():
+    data = WALK_C3D.read_bytes()
+    full = c3d.parse(data)
+    with pytest.warns(FormatWarning, match=r"says 1103.*holds 1102 whole frames; read 1102"):
+        short = parse_bytes(data[:-600], ".c3d", source="short.c3d")
+    assert short.n_frames == full.n_frames - 1
+    np.testing.assert_array_equal(short.positions, full.positions[:-1])
 
 
 def test_bad_options():
@@ -133,8 +144,13 @@ def test_c3d_not_c3d_and_bad_processor():
 
 def test_c3d_header_declaring_more_frames_than_the_file_holds_is_refused_without_allocating():
     data = WALK_C3D.read_bytes()
-    frames = _params(data)["POINT:FRAMES"][0]
+    p = _params(data)
+    frames, trial = p["POINT:FRAMES"][0], p["TRIAL:ACTUAL_END_FIELD"][0]
     inflated = _patch(_patch(data, 8, struct.pack("<H", 65535)), frames, struct.pack("<H", 65535))
+    # TRIAL:ACTUAL_END_FIELD still says 1103 and the data section holds 1103 frames: read them, warn
+    with pytest.warns(FormatWarning, match=r"header frames 1-65535 says 65535.*holds 1103 frames; read 1103"):
+        assert parse_bytes(inflated, ".c3d").n_frames == 1103
+    inflated = _patch(inflated, trial, struct.pack("<HH", 65535, 0))
     tracemalloc.start()
     t0 = time.perf_counter()
     err = raises_at(inflated, ".c3d", "data section", match="65535 frames")
@@ -153,12 +169,17 @@ def test_c3d_parameter_problems_name_the_parameter():
     bad = _patch(data, off - 1, bytes([255]))
     raises_at(bad, ".c3d", "parameter POINT:LABELS", match="need")
     off, _, _ = p["POINT:RATE"]
-    raises_at(_patch(data, off, struct.pack("<f", 0.0)), ".c3d", match="")  # header/parameter mismatch
+    with pytest.warns(FormatWarning, match="POINT:RATE is 0.0; the header's frame rate 250 Hz is used"):
+        assert parse_bytes(_patch(data, off, struct.pack("<f", 0.0)), ".c3d").rate == 250.0
     off, _, dims = p["POINT:UNITS"]
     raises_at(_patch(data, off, b"xx"[: dims[0]]), ".c3d", "parameter POINT:UNITS", match="unknown length unit")
     used_off, _, _ = p["POINT:USED"]
-    raises_at(_patch(data, used_off, struct.pack("<H", 41)), ".c3d", "header/parameter section",
-              match="inconsistent point count")
+    # POINT:USED 41 against the header's 40: the data section holds 40 points, so 40 are read
+    with pytest.warns(FormatWarning, match=r"header word 2 says 40, POINT:USED says 41.*read 40"):
+        assert parse_bytes(_patch(data, used_off, struct.pack("<H", 41)), ".c3d").n_markers == 40
+    # and when no stated count fits the bytes, it is refused naming the data section
+    raises_at(_patch(_patch(data, used_off, struct.pack("<H", 41)), 2, struct.pack("<H", 41)), ".c3d",
+              "data section", match="the file has")
 
 
 def test_c3d_units_override_and_options():
@@ -166,8 +187,11 @@ def test_c3d_units_override_and_options():
     ref = c3d.read(REAL / "c3d/c3dorg_sample00_IST_Gait_with_EMG.c3d")
     assert t.source_units == "mm" and "analog" not in t.meta
     np.testing.assert_allclose(t.positions * 1000, ref.positions, equal_nan=True)
-    vicon = c3d.read(REAL / "c3d/c3dorg_sample23_Vicon_analysis.c3d", zero_is_missing=True)
-    assert int(vicon.missing.sum()) == 26851  # Vicon's exact-zero gaps
+    vicon = c3d.read(REAL / "c3d/c3dorg_sample23_Vicon_analysis.c3d", zero_is_missing=True, model_outputs=False)
+    assert int(vicon.missing.sum()) == 26851  # Vicon's exact-zero gaps, over all 89 POINTs
+    markers = c3d.read(REAL / "c3d/c3dorg_sample23_Vicon_analysis.c3d", zero_is_missing=True)
+    keep = [vicon.source_names.index(n) for n in markers.source_names]
+    assert np.array_equal(markers.missing, vicon.missing[:, keep])  # model outputs keep their zeros
 
 
 def test_c3d_write_refuses_what_c3d_cannot_hold(tmp_path):
@@ -294,9 +318,18 @@ def _trc_lines() -> list[str]:
     return WALK_TRC.read_text().splitlines()
 
 
+@pytest.mark.parametrize("value", ["152", "99999999999", "0"])
+def test_trc_numframes_disagreeing_with_the_rows_reads_the_rows_and_warns(value):
+    """OpenSim goes by the rows; so does the reader, naming both counts."""
+    lines = _trc_lines()
+    lines[2] = lines[2].replace("       151", value, 1)
+    with pytest.warns(FormatWarning, match=f"line 3: NumFrames says {value} but the file holds 151 data rows"):
+        t = trc.parse(("\n".join(lines) + "\n").encode(), source="bad.trc")
+    assert t.n_frames == 151
+    np.testing.assert_array_equal(t.positions, trc.read(WALK_TRC).positions)
+
+
 @pytest.mark.parametrize("edit,place,match", [
-    (lambda L: L.__setitem__(2, L[2].replace("       151", "152", 1)), "line 3", "NumFrames is 152"),
-    (lambda L: L.__setitem__(2, L[2].replace("       151", "99999999999", 1)), "line 3", "NumFrames is 99999999999"),
     (lambda L: L.__setitem__(2, L[2].replace("\t41\t", "\t42\t", 1)), "line 4", "NumMarkers is 42"),
     (lambda L: L.__setitem__(2, L[2].replace("\tmm\t", "\tfurlong\t", 1)), "line 3", "Units: unknown length unit"),
     (lambda L: L.__setitem__(1, L[1].replace("DataRate", "Rate")), "line 2", "header lacks DataRate"),
@@ -324,7 +357,8 @@ def test_trc_whitespace_separated_and_units_override():
     c = trc.read(WALK_TRC, units="cm", up="Z")
     assert (c.source_units, c.source_up) == ("cm", "Z")
     np.testing.assert_allclose(c.positions[..., 0], b.positions[..., 0] * 10)
-    auto = trc.read(REAL / "trc/opensim_std_walking5_markers.trc", up="auto")
+    with pytest.warns(FormatWarning, match="Time column"):
+        auto = trc.read(REAL / "trc/opensim_std_walking5_markers.trc", up="auto")
     assert auto.source_up == "Z" and auto.meta["up_guess"] == "Z"
 
 

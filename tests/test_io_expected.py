@@ -8,11 +8,13 @@ from __future__ import annotations
 
 import hashlib
 import json
+import warnings
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from mocap.errors import FormatWarning
 from mocap.io import load, mot
 from mocap.io.axes import resolve_units, resolve_up
 from mocap.kinematics import joint_positions
@@ -53,7 +55,26 @@ def file_coordinates(t: Trajectories) -> np.ndarray:
 # ----------------------------------------------------------------------------------------- C3D
 @pytest.fixture(scope="module")
 def c3d_files():
-    return {k: load(REAL / k) for k in C3D}
+    """Every POINT as the file lists it (expected.json describes them all, model outputs included)."""
+    return {k: load(REAL / k, model_outputs=False) for k in C3D}
+
+
+@pytest.mark.parametrize("key", C3D)
+def test_c3d_model_outputs_are_the_listed_points_apart(key, c3d_files):
+    """Markers + model outputs partition the POINTs; each output's values are the file's."""
+    every, t = c3d_files[key], load(REAL / key)
+    mo = t.model_outputs
+    out_names = () if mo is None else mo.names
+    assert sorted(t.source_names + out_names) == sorted(every.source_names)
+    for n in t.source_names:
+        i = every.source_names.index(n)
+        np.testing.assert_array_equal(t.positions[:, t.source_names.index(n)], every.positions[:, i])
+    if mo is not None:
+        raw = file_coordinates(every)
+        for k, (n, kind) in enumerate(zip(mo.names, mo.kinds)):
+            i = every.source_names.index(n)
+            want = every.positions[:, i] if kind == "segment_axis" else raw[:, i]
+            np.testing.assert_allclose(mo.values[:, k], want, rtol=1e-12, equal_nan=True)
 
 
 @pytest.mark.parametrize("key", C3D)
@@ -161,9 +182,11 @@ def test_eb015_triplet_loads_identically(c3d_files):
 def test_walking5_c3d_matches_its_trc_exports(c3d_files):
     """The OpenSim TRCs were exported from walking5.c3d in the same (Z-up) lab axes."""
     c = c3d_files["c3d/opensim_walking5.c3d"]
-    dec = load(REAL / "trc/opensim_std_walking5_markers.trc", up="Z")
+    with pytest.warns(FormatWarning, match=r"DataRate says 250 Hz but the Time column steps by 0.04 s \(25 Hz\)"):
+        dec = load(REAL / "trc/opensim_std_walking5_markers.trc", up="Z")
     idx = list(range(0, 1101, 10)) + [1102]
     assert dec.n_frames == len(idx) and dec.names == c.names
+    assert dec.rate == pytest.approx(c.rate / 10)  # decimated by 10 without updating DataRate
     np.testing.assert_allclose(dec.positions, c.positions[idx], atol=0.05e-3, equal_nan=True)
     assert np.array_equal(dec.missing, c.missing[idx])
     np.testing.assert_allclose(dec.meta["times"], np.array(idx) / c.rate, atol=1e-9)
@@ -298,9 +321,18 @@ def test_bvh_explicit_units_and_up():
 @pytest.mark.parametrize("key", TRC)
 def test_trc_header_names_and_samples(key):
     e = EXPECTED[key]
-    t = load(REAL / key)
+    with warnings.catch_warnings(record=True) as caught:
+        warnings.simplefilter("always")
+        t = load(REAL / key)
     assert t.meta["header"] == e["header"]
-    assert t.rate == pytest.approx(float(e["header"]["DataRate"]))
+    rate = float(e["header"]["DataRate"])
+    step = float(np.median(np.diff(t.meta["times"])))
+    if abs(step * rate - 1) > 0.05:  # a time column that disagrees with DataRate decides, with a warning
+        assert t.rate == pytest.approx(1 / step)
+        assert [type(w.message) for w in caught] == [FormatWarning]
+        assert f"DataRate says {rate:g} Hz" in str(caught[0].message)
+    else:
+        assert t.rate == pytest.approx(rate) and not caught
     assert (t.source_units, t.source_up) == (e["header"]["Units"], "Y")
     assert t.n_markers == e["n_markers_named"]
     assert list(t.source_names) == e["markers_all"]

@@ -116,6 +116,8 @@ def mutate(data: bytes, rng: np.random.Generator, ext: str) -> tuple[str, bytes]
 
 
 @pytest.mark.slow
+# a mutated file that is still readable may warn that its counts disagree: reading it is an allowed outcome
+@pytest.mark.filterwarnings("ignore::mocap.errors.FormatWarning")
 @pytest.mark.parametrize("rel", FILES)
 def test_mutations_raise_only_format_error(rel):
     path = DATA / rel

@@ -3,12 +3,14 @@
 from __future__ import annotations
 
 import re
+import warnings
 import zlib
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from mocap.errors import FormatWarning
 from mocap.io import bvh, c3d, load, mot, save, trc, trajectories_from_motion
 from mocap.markers import Trajectories
 from mocap.motion import Motion
@@ -169,7 +171,11 @@ def _trc_file_values(path: Path, t: Trajectories) -> np.ndarray:
 @pytest.mark.parametrize("key", TRC)
 def test_trc_to_trc(key, tmp_path):
     src = REAL / key
-    t = trc.read(src)
+    with warnings.catch_warnings():
+        # opensim_std_walking5_markers.trc warns that its Time column overrules DataRate (tested elsewhere);
+        # the copy written back states the rate its times show, so it must read back without a warning
+        warnings.simplefilter("ignore", FormatWarning)
+        t = trc.read(src)
     out = tmp_path / "out.trc"
     trc.write(t, out, units=t.source_units, up=t.source_up)
     back = trc.read(out)

@@ -23,12 +23,13 @@ for files exported from Z-up labs (``opensim_std_walking5_markers.trc`` and
 from __future__ import annotations
 
 import io
+import warnings
 from pathlib import Path
 
 import numpy as np
 
 from mocap.atomic import atomic_write_bytes
-from mocap.errors import FormatError, SpecificationError
+from mocap.errors import FormatError, FormatWarning, SpecificationError
 from mocap.io.axes import guess_up, resolve_units, resolve_up
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
 from mocap.markers import Trajectories, unique_names
@@ -70,6 +71,10 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
     vals = [v.strip() for v in _fields(lines[2])]
     while keys and not keys[-1]:
         keys.pop()
+    filled = [v for v in vals if v]
+    if len(vals) != len(keys) and len(filled) == len(keys):
+        # "100.0\t\t100.0\t\t153 ...": doubled tabs between the values of line 3, single ones in line 2
+        vals = filled
     if len(vals) < len(keys):
         raise FormatError(source, "line 3", f"{len(vals)} header values for the {len(keys)} names of line 2")
     header = {k: v for k, v in zip(keys, vals) if k}
@@ -96,21 +101,27 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
 
     name_fields = _fields(lines[3])
     labels = [f.strip() for f in name_fields[2:] if f.strip()]
+    rows = [i for i in range(5, len(lines)) if lines[i].strip()]
+    notes: list[str] = []
     if len(labels) != n_markers:
-        raise FormatError(source, "line 4", f"NumMarkers is {n_markers} but the name row has {len(labels)} names")
+        widths = {len(_row_fields(lines[i])) for i in rows[:50]}
+        if rows and widths == {2 + 3 * len(labels)}:
+            notes.append(f"line 3: NumMarkers says {n_markers} but the name row and the data rows hold "
+                         f"{len(labels)} markers; read {len(labels)}")
+            n_markers = len(labels)
+        else:
+            raise FormatError(source, "line 4", f"NumMarkers is {n_markers} but the name row has {len(labels)} names")
 
     width = 2 + 3 * n_markers
-    rows = [i for i in range(5, len(lines)) if lines[i].strip()]
     if len(rows) != n_frames:
-        raise FormatError(source, "line 3",
-                          f"NumFrames is {n_frames} but the file holds {len(rows)} data rows")
+        # OpenSim goes by the rows too; hand-edited headers keep the NumFrames of the original trial
+        notes.append(f"line 3: NumFrames says {n_frames} but the file holds {len(rows)} data rows; read {len(rows)}")
+        n_frames = len(rows)
     tokens: list[str] = []
     frame_tok: list[str] = []
     time_tok: list[str] = []
     for i in rows:
-        f = _fields(lines[i])
-        if f[-1].isspace():  # "\t \n" ends rows of some writers: a blank last field
-            f[-1] = ""
+        f = _row_fields(lines[i])
         if len(f) < width:
             raise FormatError(source, f"line {i + 1}", f"expected {width} fields (Frame#, Time and 3 per marker), "
                                                        f"found {len(f)}")
@@ -134,7 +145,13 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
     up_letter, C = resolve_up(up)
     positions = (values * scale) @ C.T
     steps = np.diff(times)
+    rate, note = _rate_from_times(rate, steps, rows)
+    if note:
+        notes.append(note)
     uniform = bool(np.all(np.abs(steps - 1.0 / rate) <= 0.5 / rate)) if steps.size else True
+    name = Path(source).name if source is not None else "<data>"
+    for n in notes:
+        warnings.warn(FormatWarning(f"{name}, {n}"), stacklevel=2)
     first = int(frames[0]) if n_frames and float(frames[0]).is_integer() and abs(frames[0]) < 2**31 else 1
     meta = {
         "source_format": "trc",
@@ -145,9 +162,36 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
         "uniform_times": uniform,
         "up_guess": guessed,
         "file_units": file_units,
+        "warnings": notes,
     }
     return Trajectories(unique_names(labels), positions, rate, source_units=unit_name, source_up=up_letter,
                         source_names=tuple(labels), first_frame=first, meta=meta)
+
+
+def _row_fields(line: str) -> list[str]:
+    f = _fields(line)
+    if f and f[-1].isspace():  # "\t \n" ends rows of some writers: a blank last field
+        f[-1] = ""
+    return f
+
+
+def _rate_from_times(rate: float, steps: np.ndarray, rows: list[int]) -> tuple[float, str | None]:
+    """The frame rate the time column shows, when it disagrees with DataRate by more than 5 %.
+
+    A file decimated (or resampled) without updating its header keeps the old DataRate; its
+    times are the truth about when each row was sampled, so a motion fitted to it plays at the
+    right speed. A time column that is not increasing at a steady step decides nothing.
+    """
+    finite = steps[np.isfinite(steps)]
+    if finite.size < 2 or np.any(finite <= 0):
+        return rate, None
+    step = float(np.median(finite))
+    steady = float(np.mean(np.abs(finite - step) <= 0.05 * step))
+    if abs(step * rate - 1.0) <= 0.05 or steady < 0.9:
+        return rate, None
+    new = float(f"{1.0 / step:.9g}")  # 1 / 0.04 is 24.99999999999998
+    return new, (f"line {rows[0] + 1}: DataRate says {rate:g} Hz but the Time column steps by {step:g} s "
+                 f"({new:g} Hz) in {steady:.0%} of its rows; the rate is taken from the Time column: {new:g} Hz")
 
 
 def _numbers(tokens: list[str], rows: list[int], labels: list[str], source: Source) -> np.ndarray:

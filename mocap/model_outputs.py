@@ -1,0 +1,89 @@
+"""What a capture file holds besides markers: a model's outputs (joint angles, forces, moments, powers, axes).
+
+Plug-in Gait and CGM write their results into a C3D file as POINTs, beside the markers: a joint
+angle is a "point" whose x, y, z are three angles in degrees, a segment's axes are four points
+(origin, anterior, lateral, proximal). Counted as markers they distort gap statistics, the up-axis
+guess and fits, so readers keep them apart in a :class:`ModelOutputs` attached to
+:attr:`mocap.markers.Trajectories.model_outputs`.
+
+Values are as the file stores them (``units`` per kind, e.g. ``{"angle": "deg"}``), not converted:
+an angle is not a length. Position-like kinds (``"segment_axis"``) are converted to the markers'
+frame (metres, Z up) like markers, so they can be drawn with them.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from mocap.errors import SpecificationError
+
+__all__ = ["ModelOutputs", "KINDS", "POSITION_KINDS"]
+
+#: Kinds of model output the readers recognise.
+KINDS = ("angle", "force", "moment", "power", "scalar", "reaction", "segment_axis", "other")
+#: Kinds whose values are positions (converted to metres, Z up like markers).
+POSITION_KINDS = ("segment_axis",)
+
+
+@dataclass(frozen=True, eq=False)
+class ModelOutputs:
+    """K model outputs over F frames, read-only.
+
+    Attributes
+    ----------
+    names : tuple of str, length K, unique (the file's labels, made unique)
+    kinds : tuple of str, length K, each one of :data:`KINDS`
+    values : ndarray (F, K, 3), float, read-only; NaN where the file marks a sample invalid.
+        Units per kind in ``units``; position kinds in metres, Z up.
+    units : dict kind -> unit text as the file states it (``"deg"``, ``"N"``, ``"Nmm"``, ``"W"``)
+    """
+
+    names: tuple[str, ...]
+    kinds: tuple[str, ...]
+    values: np.ndarray
+    units: dict = field(default_factory=dict)
+
+    def __post_init__(self) -> None:
+        names, kinds = tuple(self.names), tuple(self.kinds)
+        if len(set(names)) != len(names):
+            raise SpecificationError("model output names must be unique")
+        if len(kinds) != len(names):
+            raise SpecificationError(f"{len(names)} names but {len(kinds)} kinds")
+        bad = sorted({k for k in kinds if k not in KINDS})
+        if bad:
+            raise SpecificationError(f"unknown model output kind(s) {', '.join(bad)}; known: {', '.join(KINDS)}")
+        v = np.array(self.values, dtype=float, copy=True)
+        if v.ndim != 3 or v.shape[1:] != (len(names), 3):
+            raise SpecificationError(f"values must have shape (F, {len(names)}, 3), got {v.shape}")
+        v.flags.writeable = False
+        object.__setattr__(self, "names", names)
+        object.__setattr__(self, "kinds", kinds)
+        object.__setattr__(self, "values", v)
+        object.__setattr__(self, "units", dict(self.units))
+
+    @property
+    def n_frames(self) -> int:
+        return int(self.values.shape[0])
+
+    def of_kind(self, kind: str) -> "ModelOutputs":
+        """Only the outputs of one kind (``"angle"``, …)."""
+        idx = [i for i, k in enumerate(self.kinds) if k == kind]
+        return self.take(idx)
+
+    def take(self, indices: Sequence[int]) -> "ModelOutputs":
+        idx = list(indices)
+        return ModelOutputs(tuple(self.names[i] for i in idx), tuple(self.kinds[i] for i in idx),
+                            self.values[:, idx], self.units)
+
+    def frames(self, sl: slice) -> "ModelOutputs":
+        return ModelOutputs(self.names, self.kinds, self.values[sl], self.units)
+
+    def get(self, name: str) -> np.ndarray:
+        """Values ``(F, 3)`` of one output; a :class:`SpecificationError` lists the names if absent."""
+        try:
+            return self.values[:, self.names.index(name)]
+        except ValueError:
+            raise SpecificationError(f"no model output {name!r}; outputs: {', '.join(self.names)}") from None
