@@ -1,0 +1,113 @@
+"""Zero, frozen and far samples: injected into a synthetic capture and a real OpenSim trial, then found."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from mocap.io import load
+from mocap.markers import Trajectories
+from mocap.sample_validity import detect_invalid_samples, mask_invalid_samples
+from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, SubjectSpec, synthesize
+
+DATA = Path(__file__).parent / "data"
+REAL = DATA / "real"
+
+
+def _inject(t: Trajectories, rng: np.random.Generator) -> tuple[np.ndarray, dict[str, np.ndarray]]:
+    """Positions with zeros (a whole marker and short bursts), frozen holds and far samples; and the truth."""
+    p = np.array(t.positions)
+    F, M = p.shape[:2]
+    truth = {r: np.zeros((F, M), dtype=bool) for r in ("zero", "frozen", "far")}
+    present = ~np.isnan(p).any(axis=-1)
+    cols = rng.permutation(M)
+    p[:, cols[0]] = 0.0  # an exporter's "absent" for the whole trial
+    truth["zero"][:, cols[0]] = present[:, cols[0]] | True
+    for m in cols[1:4]:  # bursts of zeros
+        s = int(rng.integers(0, F - 12))
+        p[s:s + 10, m] = 0.0
+        truth["zero"][s:s + 10, m] = True
+    for m in cols[4:7]:  # a tracker holding the last value for a quarter of the trial
+        s = int(rng.integers(0, F - F // 4 - 1))
+        hold = slice(s + 1, s + 1 + F // 4)
+        if not present[s, m]:
+            continue
+        p[hold, m] = p[s, m]
+        truth["frozen"][hold, m] = True
+    for m in cols[7:10]:  # ghosts: 1-2 m away for a few frames
+        fr = rng.choice(F, size=5, replace=False)
+        direction = rng.normal(size=(5, 3))
+        direction /= np.linalg.norm(direction, axis=1, keepdims=True)
+        ok = present[fr, m]
+        p[fr[ok], m] += direction[ok] * rng.uniform(1.0, 2.0, size=(int(ok.sum()), 1))
+        truth["far"][fr[ok], m] = True
+    truth["zero"] &= True
+    return p, truth
+
+
+def _scores(found: np.ndarray, truth: np.ndarray) -> tuple[float, float]:
+    tp = int((found & truth).sum())
+    return tp / max(1, int(found.sum())), tp / max(1, int(truth.sum()))
+
+
+def _check(t: Trajectories, seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    p, truth = _inject(t, rng)
+    v = detect_invalid_samples(p, names=t.names, rate=t.rate)
+    every = truth["zero"] | truth["frozen"] | truth["far"]
+    precision, recall = _scores(v.mask, every)
+    assert precision >= 0.99 and recall >= 0.99, (precision, recall)
+    for reason in ("zero", "frozen", "far"):
+        pr, rc = _scores(v.reasons[reason], truth[reason])
+        assert pr >= 0.95 and rc >= 0.95, (reason, pr, rc)
+    # the per-marker report counts what was injected, by reason
+    for m, name in enumerate(t.names):
+        assert v.report[name]["zero"] == int((v.reasons["zero"][:, m]).sum())
+        assert v.report[name]["invalid"] == int(v.mask[:, m].sum())
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_injected_into_a_synthetic_walk(seed):
+    t, _ = synthesize(CaptureSpec(MotionSpec("walk", 3.0, 100.0), SubjectSpec(), ArtifactSpec(noise_mm=0.5)),
+                      rng=seed)
+    assert not detect_invalid_samples(t.positions, names=t.names, rate=t.rate).mask.any()  # clean: nothing
+    _check(t, seed)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_injected_into_opensim_subject01(seed):
+    t = load(DATA / "opensim/subject01_walk1.trc")
+    _check(t, seed)
+
+
+@pytest.mark.parametrize("path", sorted((REAL / "c3d").glob("*.c3d")) + sorted((REAL / "trc").glob("*.trc"))
+                         + [DATA / "opensim/subject01_static.trc", DATA / "opensim/subject01_walk1.trc"],
+                         ids=lambda p: p.name)
+@pytest.mark.filterwarnings("ignore::mocap.errors.FormatWarning")  # a TRC whose times overrule its DataRate
+def test_clean_real_files_have_no_false_positives(path):
+    t = load(path)
+    v = detect_invalid_samples(t.positions, names=t.names, rate=t.rate)
+    assert not v.reasons["frozen"].any() and not v.reasons["far"].any()
+    if not v.reasons["zero"].any():
+        return
+    # Vicon_analysis writes its gaps as exact zeros (every one in runs that start and end a gap)
+    assert path.name == "c3dorg_sample23_Vicon_analysis.c3d"
+
+
+def test_a_still_subject_is_not_frozen():
+    t = load(DATA / "opensim/subject01_static.trc")
+    still = np.repeat(t.positions[:1], 50, axis=0)  # perfectly still: every marker repeats
+    assert not detect_invalid_samples(still).mask.any()
+
+
+def test_mask_sets_nan_and_keeps_the_report():
+    t = load(DATA / "opensim/subject01_walk1.trc")
+    p = np.array(t.positions)
+    p[:, 3] = 0.0
+    z = Trajectories(t.names, p, t.rate)
+    masked, v = mask_invalid_samples(z)
+    assert masked.missing[:, 3].all() and masked.missing.sum() == t.missing.sum() + t.n_frames - t.missing[:, 3].sum()
+    assert masked.meta["sample_validity"][t.names[3]]["zero"] == t.n_frames
+    assert list(v.flagged()) == [t.names[3]]
