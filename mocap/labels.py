@@ -21,7 +21,7 @@ import re
 from collections.abc import Sequence
 from typing import NamedTuple
 
-__all__ = ["LabelMatch", "RULES", "match_labels", "normalise_label", "strip_prefix"]
+__all__ = ["RULES", "LabelMatch", "match_labels", "normalise_label", "strip_prefix"]
 
 RULES = ("exact", "prefix", "case", "separator")
 _SEPARATORS = re.compile(r"[\s._\-]+")
@@ -33,7 +33,7 @@ def strip_prefix(label: str) -> str:
     A label that is only a prefix (``"A22:"``) is returned stripped of surrounding space, unchanged.
     """
     s = str(label).strip()
-    head, sep, tail = s.rpartition(":")
+    _, sep, tail = s.rpartition(":")
     return tail.strip() if sep and tail.strip() else s
 
 

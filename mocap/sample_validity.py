@@ -136,7 +136,7 @@ def detect_invalid_samples(positions: np.ndarray, *, names: tuple[str, ...] | No
     p = np.asarray(positions, dtype=float)
     if p.ndim != 3 or p.shape[-1] != 3:
         raise SpecificationError(f"positions must have shape (F, M, 3), got {p.shape}")
-    F, M = p.shape[:2]
+    M = p.shape[1]
     names = tuple(names) if names is not None else tuple(f"m{i}" for i in range(M))
     if len(names) != M:
         raise SpecificationError(f"{len(names)} names for {M} markers")
@@ -147,7 +147,7 @@ def detect_invalid_samples(positions: np.ndarray, *, names: tuple[str, ...] | No
     valid = ~nan & ~zero
     min_run = max(int(frozen_min_frames), int(np.ceil(frozen_min_seconds * rate)) if rate else 0)
     frozen = _frozen(p, valid, tol=frozen_tol_m, min_run=min_run, body_motion=body_motion_m)
-    half = max(1, int(round(0.03 * rate))) if rate else 2  # ±30 ms: a foot moves < 0.3 m in it, even sprinting
+    half = max(1, round(0.03 * rate)) if rate else 2  # ±30 ms: a foot moves < 0.3 m in it, even sprinting
     far = (_far(p, valid & ~frozen, far_min=far_min_m, far_mads=far_mads)
            | _spikes(p, valid & ~frozen, far_min=far_min_m, half=half)) & ~frozen
     reasons = {"zero": zero, "frozen": frozen, "far": far}

@@ -59,13 +59,19 @@ from mocap.atomic import atomic_write_bytes
 from mocap.errors import FormatError, FormatWarning, SpecificationError
 from mocap.io.axes import guess_up, resolve_units, resolve_up
 from mocap.io.c3d_layout import Layout, solve_layout
-from mocap.io.c3d_params import BLOCK, PROCESSORS, ParameterSection, parse_header, parse_parameters
+from mocap.io.c3d_params import (
+    BLOCK,
+    PROCESSORS,
+    ParameterSection,
+    parse_header,
+    parse_parameters,
+)
 from mocap.io.c3d_points import classify_points, output_units, virtual_points
 from mocap.io.textfile import Source, read_source
 from mocap.markers import Trajectories, unique_names
 from mocap.model_outputs import POSITION_KINDS, ModelOutputs
 
-__all__ = ["read", "parse", "write", "to_bytes", "ENGINES"]
+__all__ = ["ENGINES", "parse", "read", "to_bytes", "write"]
 
 ENGINES = ("numpy", "py-c3d")
 
@@ -252,7 +258,7 @@ def _fields(ps: ParameterSection, header, layout: Layout, source: Source) -> dic
 
 def _decode(data: bytes, proc: int, layout: Layout, f: dict):
     """Vectorised decoding of the data section (the arithmetic of ``Reader.read_frames``)."""
-    from c3d.c3d import DEC_to_IEEE_BYTES
+    from c3d.c3d import DEC_to_IEEE_BYTES  # type: ignore[import-untyped]
 
     F, M = layout.n_frames, layout.n_points
     n_words = 4 * M + layout.analog_words

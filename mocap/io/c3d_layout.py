@@ -30,7 +30,7 @@ from mocap.errors import FormatError
 from mocap.io.c3d_params import BLOCK, Header, ParameterSection
 from mocap.io.textfile import Source
 
-__all__ = ["Layout", "solve_layout", "frame_range"]
+__all__ = ["Layout", "frame_range", "solve_layout"]
 
 
 @dataclass(frozen=True)
@@ -102,7 +102,7 @@ def _candidates(header: Header, ps: ParameterSection) -> tuple[list[int], list[t
     if a_rate and p_rate and p_rate > 0 and a_rate > 0:
         ratio = a_rate / p_rate
         if abs(ratio - round(ratio)) < 1e-3 and round(ratio) not in per_frame:
-            per_frame.append(int(round(ratio)))
+            per_frame.append(round(ratio))
     analog: list[tuple[int, int, int]] = []
     if a_used is not None:
         analog += [(a_used * k, a_used, k) for k in per_frame]
@@ -112,7 +112,8 @@ def _candidates(header: Header, ps: ParameterSection) -> tuple[list[int], list[t
         analog.append((header.analog_values_per_frame, used_guess, k))
     scale = ps.scalar("POINT:SCALE")
     scales = [scale] if scale is not None else []
-    scales += [header.scale] if not scales or (header.scale < 0) != (scale < 0) else []
+    if scale is None or (header.scale < 0) != (scale < 0):  # the sign decides INT16 or float: try both
+        scales.append(header.scale)
     words = [4 if s < 0 else 2 for s in scales if math.isfinite(s) and s != 0] or [2]
     return points, analog, list(dict.fromkeys(words))
 

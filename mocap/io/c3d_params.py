@@ -30,8 +30,15 @@ import numpy as np
 from mocap.errors import FormatError
 from mocap.io.textfile import Source
 
-__all__ = ["Header", "Parameter", "ParameterSection", "parse_header", "parse_parameters", "BLOCK",
-           "PROCESSORS"]
+__all__ = [
+    "BLOCK",
+    "PROCESSORS",
+    "Header",
+    "Parameter",
+    "ParameterSection",
+    "parse_header",
+    "parse_parameters",
+]
 
 BLOCK = 512
 PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}
@@ -41,7 +48,7 @@ def _float32(raw: bytes, proc: int) -> np.ndarray:
     """float32 values of ``raw`` in the processor's format (DEC F-floats converted to IEEE)."""
     raw = raw[:len(raw) // 4 * 4]
     if proc == 85:
-        from c3d.c3d import DEC_to_IEEE_BYTES
+        from c3d.c3d import DEC_to_IEEE_BYTES  # type: ignore[import-untyped]
 
         return np.asarray(DEC_to_IEEE_BYTES(raw), dtype=np.float32).reshape(-1)
     return np.frombuffer(raw, dtype=">f4" if proc == 86 else "<f4")

@@ -19,7 +19,7 @@ from collections.abc import Sequence
 
 from mocap.io.c3d_params import ParameterSection
 
-__all__ = ["classify_points", "virtual_points", "output_units"]
+__all__ = ["classify_points", "output_units", "virtual_points"]
 
 # plural group name in POINT -> kind (when TYPE_GROUPS is absent these are looked up anyway)
 _KNOWN = {"ANGLES": "angle", "FORCES": "force", "MOMENTS": "moment", "POWERS": "power", "SCALARS": "scalar",
@@ -82,7 +82,8 @@ def output_units(ps: ParameterSection) -> dict[str, str]:
     """Units the POINT group states for each model-output kind (``{"angle": "deg", "force": "N"}``)."""
     out = {}
     for kind, key in _UNITS.items():
-        if ps.get(key) is not None and ps.get(key).bytes_per_element == -1:
+        p = ps.get(key)
+        if p is not None and p.bytes_per_element == -1:
             text = ps.text(key)
             if text:
                 out[kind] = text
