@@ -1,6 +1,12 @@
 """mocap: what was captured — skeletons, kinematics, marker trajectories, file formats, synthetic capture."""
 
-from mocap.errors import FormatError, MocapError, SpecificationError
+from mocap.errors import (
+    FormatError,
+    FormatWarning,
+    MocapError,
+    MocapWarning,
+    SpecificationError,
+)
 from mocap.kinematics import (
     forward_kinematics,
     forward_kinematics_matrix_stack,
@@ -8,6 +14,7 @@ from mocap.kinematics import (
     point_jacobian,
 )
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
+from mocap.model_outputs import ModelOutputs
 from mocap.motion import Motion
 from mocap.rigs import RIG_NAMES, Rig, load_rig
 from mocap.skeleton import Dof, Skeleton
@@ -15,9 +22,12 @@ from mocap.skeleton import Dof, Skeleton
 __all__ = [
     "Dof",
     "FormatError",
+    "FormatWarning",
     "MarkerSet",
     "MarkerSpec",
     "MocapError",
+    "MocapWarning",
+    "ModelOutputs",
     "Motion",
     "RIG_NAMES",
     "Rig",

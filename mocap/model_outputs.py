@@ -24,9 +24,9 @@ from mocap.errors import SpecificationError
 __all__ = ["KINDS", "POSITION_KINDS", "AngleComparison", "ModelOutputs", "compare_angles"]
 
 #: Kinds of model output the readers recognise.
-KINDS = ("angle", "force", "moment", "power", "scalar", "reaction", "segment_axis", "other")
+KINDS = ("angle", "force", "moment", "power", "scalar", "reaction", "segment_axis", "virtual", "other")
 #: Kinds whose values are positions (converted to metres, Z up like markers).
-POSITION_KINDS = ("segment_axis",)
+POSITION_KINDS = ("segment_axis", "virtual")
 
 
 @dataclass(frozen=True, eq=False)

@@ -7,10 +7,11 @@ Exporters say "absent" in ways other than NaN. Three are common and each is dete
     the lab origin to the last bit is not plausible.
 ``frozen``
     the sample repeats the previous one exactly (all three coordinates within ``frozen_tol_m``)
-    for at least ``frozen_min_frames`` frames (and ``frozen_min_seconds``) *while the rest of the
-    body moves* (the median of the other markers' displacement over the run exceeds
-    ``body_motion_m``): a tracker holding the last value of an occluded marker. A still subject
-    (a static trial) is not flagged. The first sample of a run is genuine and kept.
+    for at least ``frozen_min_frames`` frames (and ``frozen_min_seconds``) *while the markers
+    next to it move* (the median over its 3 nearest markers of their largest excursion from where
+    they were when the hold began exceeds ``body_motion_m``): a tracker holding the last value of an occluded marker. A still
+    subject (a static trial), a foot in stance (its neighbours are still too) or a tool lying on a
+    table is not flagged. The first sample of a run is genuine and kept.
 ``far``
     per frame, the sample's distance from the body's robust centre (the median of the valid
     markers) exceeds the marker's own median distance over the trial by more than
@@ -58,7 +59,8 @@ class SampleValidity(NamedTuple):
         return {n: r for n, r in self.report.items() if r["invalid"]}
 
 
-def _frozen(p: np.ndarray, valid: np.ndarray, *, tol: float, min_run: int, body_motion: float) -> np.ndarray:
+def _frozen(p: np.ndarray, valid: np.ndarray, *, tol: float, min_run: int, body_motion: float,
+            neighbours: int = 3) -> np.ndarray:
     """(F, M) True on the repeated samples of runs of held values while the body moves."""
     F, M = valid.shape
     out = np.zeros((F, M), dtype=bool)
@@ -76,9 +78,13 @@ def _frozen(p: np.ndarray, valid: np.ndarray, *, tol: float, min_run: int, body_
             others = [j for j in range(M) if j != m and valid[k, j] and valid[e, j]]
             if not others:
                 continue
-            moved = float(np.median(np.linalg.norm(p[e, others] - p[k, others], axis=-1)))
-            path = np.median(np.nansum(np.linalg.norm(np.diff(p[k:e + 1, others], axis=0), axis=-1), axis=0))
-            if max(moved, float(path)) > body_motion:
+            # the nearest markers, not the whole body: a foot in stance or a tool on a table is still
+            # while the rest moves, and so are the markers next to it
+            near = np.argsort(np.linalg.norm(p[k, others] - p[k, m], axis=-1))[:neighbours]
+            others = [others[i] for i in near]
+            # how far each neighbour gets from where it was when the hold began (noise stays ~1 mm)
+            excursion = np.nanmax(np.linalg.norm(p[k:e + 1, others] - p[k, others], axis=-1), axis=0)
+            if float(np.median(excursion)) > body_motion:
                 out[k + 1:e + 1, m] = True
     return out
 

@@ -7,6 +7,7 @@ way real exporters bend the format (see tests/test_io_corpus.py for the real sam
 
 from __future__ import annotations
 
+import importlib
 import struct
 from pathlib import Path
 
@@ -115,6 +116,21 @@ def test_unusual_dimensions_of_the_trial_range():
                   for n, v in (("ACTUAL_START_FIELD", 5), ("ACTUAL_END_FIELD", 9))}
         first, counts = frame_range(header, ParameterSection(84, params, ("TRIAL",), 0))
         assert first == 5 + 65536 and counts["TRIAL:ACTUAL_START/END_FIELD 65541-65545"] == 5
+
+
+@pytest.mark.parametrize("module", ["mocap.io.c3d_params", "mocap.io.c3d_layout", "mocap.io.c3d_points",
+                                    "mocap.labels", "mocap.model_outputs", "mocap.sample_validity"])
+def test_all_names_exist(module):
+    mod = importlib.import_module(module)
+    assert mod.__all__ and all(hasattr(mod, n) for n in mod.__all__)
+
+
+def test_joint_centres_stay_markers_unless_asked():
+    t = load(REAL / "c3d/opensim_walking5.c3d")
+    assert t.model_outputs is None and t.meta["virtual_points"] == ("LAJC", "LHJC", "LKJC", "RAJC", "RHJC", "RKJC")
+    v = load(REAL / "c3d/opensim_walking5.c3d", virtual_as_markers=False)
+    assert v.n_markers == 34 and v.model_outputs.kinds == ("virtual",) * 6
+    np.testing.assert_array_equal(v.model_outputs.get("LHJC"), t.positions[:, t.names.index("LHJC")])
 
 
 def test_model_outputs_of_a_plug_in_gait_file():

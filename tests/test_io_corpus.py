@@ -17,6 +17,7 @@ import math
 import warnings
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from mocap.errors import FormatError, FormatWarning
@@ -128,3 +129,28 @@ def test_trc_corpus_reads_all_28_with_opensims_rows(corpus):
             assert t.n_frames == len(lines), entry["file"]
     assert read == 28
     print(f"\nTRC corpus: {read} of 28 read, {warned} with warnings")
+
+
+def test_sample_validity_over_the_corpora_flags_almost_nothing(corpus):
+    """Frozen and far samples are rare in published files: under 0.1 % of the present samples in all."""
+    from mocap.sample_validity import detect_invalid_samples
+
+    present = flagged = constant_hits = 0
+    for kind, module, options in (("c3d", c3d, {"analog": False}), ("trc", trc, {})):
+        for entry in _peers(corpus, kind):
+            try:
+                t, _ = _read_quietly(module, corpus / kind / entry["file"], **options)
+            except FormatError:
+                continue
+            v = detect_invalid_samples(t.positions, names=t.names, rate=t.rate)
+            present += int((~t.missing).sum())
+            hit = v.reasons["frozen"] | v.reasons["far"]
+            # a marker that holds one value in every frame of a moving trial is no live marker: a true hit
+            p = t.positions
+            constant = np.array([np.unique(p[~t.missing[:, m], m], axis=0).shape[0] == 1 for m in range(t.n_markers)],
+                                dtype=bool)
+            constant_hits += int(hit[:, constant].sum())
+            flagged += int(hit[:, ~constant].sum())
+    print(f"\nsample validity over the corpora: {flagged} frozen/far of {present} present samples, "
+          f"besides {constant_hits} on markers constant over the whole trial")
+    assert flagged < 1e-3 * present

@@ -21,7 +21,7 @@ POINTs that a model wrote (Plug-in Gait / CGM angles, forces, moments, powers, s
 :mod:`mocap.io.c3d_points`) are not markers: they go to ``Trajectories.model_outputs``
 (:class:`~mocap.model_outputs.ModelOutputs`; angles etc. as stored, axes converted like markers)
 unless ``model_outputs=False``. Model-computed joint centres (``LHJC``) stay markers and are listed
-in ``meta["virtual_points"]``.
+in ``meta["virtual_points"]`` (``virtual_as_markers=False`` moves them to the outputs).
 
 Conventions
 -----------
@@ -106,7 +106,7 @@ def _checked_strings(ps: ParameterSection, key: str, source: Source) -> list[str
 # --------------------------------------------------------------------------------------------
 def parse(data: bytes, *, source: Source = None, up: str = "Z", units: str | float | None = None,
           analog: bool = True, zero_is_missing: bool = False, engine: str = "numpy",
-          model_outputs: bool = True) -> Trajectories:
+          model_outputs: bool = True, virtual_as_markers: bool = True) -> Trajectories:
     """Parse C3D bytes into :class:`Trajectories` (metres, Z up); see the module docstring.
 
     Parameters
@@ -118,6 +118,8 @@ def parse(data: bytes, *, source: Source = None, up: str = "Z", units: str | flo
     engine : ``"numpy"`` (vectorised, default) or ``"py-c3d"`` (``Reader.read_frames``, a reference)
     model_outputs : keep a model's outputs apart in ``model_outputs`` (default); ``False`` keeps every
         POINT as a marker, as the file lists them
+    virtual_as_markers : keep model-computed joint centres (``LHJC``) as markers (default: a marker set
+        may use them); ``False`` moves them to ``model_outputs`` with kind ``"virtual"``
     """
     if engine not in ENGINES:
         raise SpecificationError(f"engine must be one of {', '.join(ENGINES)}, got {engine!r}")
@@ -146,7 +148,10 @@ def parse(data: bytes, *, source: Source = None, up: str = "Z", units: str | flo
         unit_name, scale = resolve_units(units)
 
     labels = fields["labels"]
-    kinds = classify_points(labels, ps) if model_outputs else [None] * len(labels)
+    kinds: list[str | None] = classify_points(labels, ps) if model_outputs else [None] * len(labels)
+    if model_outputs and not virtual_as_markers:
+        virtual = set(virtual_points(labels))
+        kinds = ["virtual" if k is None and lb in virtual else k for k, lb in zip(kinds, labels)]
     mk = [i for i, k in enumerate(kinds) if k is None]
     mo = [i for i, k in enumerate(kinds) if k is not None]
     if zero_is_missing:
