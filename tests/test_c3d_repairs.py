@@ -192,3 +192,16 @@ def test_trc_doubled_tabs_and_a_slow_time_column():
     with pytest.warns(FormatWarning, match=r"DataRate says 60 Hz but the Time column steps by 0.1 s \(10 Hz\)"):
         slow = trc.parse(("\n".join(ten) + "\n").encode(), source="slow.trc")
     assert slow.rate == 10.0
+
+
+def test_model_outputs_survive_a_c3d_round_trip(tmp_path):
+    t = load(REAL / "c3d/c3dorg_sample23_Vicon_analysis.c3d")
+    c3d.write(t, tmp_path / "pig.c3d", units=t.source_units)
+    back = load(tmp_path / "pig.c3d")
+    assert back.names == t.names and back.model_outputs.names == t.model_outputs.names
+    assert back.model_outputs.kinds == t.model_outputs.kinds and back.model_outputs.units == t.model_outputs.units
+    np.testing.assert_allclose(back.model_outputs.values, t.model_outputs.values, rtol=1e-6, atol=1e-6,
+                               equal_nan=True)
+    np.testing.assert_allclose(back.positions, t.positions, rtol=1e-6, atol=1e-9, equal_nan=True)
+    c3d.write(t, tmp_path / "markers.c3d", model_outputs=False)
+    assert load(tmp_path / "markers.c3d").model_outputs is None

@@ -43,7 +43,8 @@ scaled as ``(raw − OFFSET) · SCALE · GEN_SCALE``, ``units``) unless ``analog
 Writing uses ``c3d.Writer``: Intel, float storage, ``POINT:UNITS`` ``units`` (default mm), the source
 labels (duplicates allowed in C3D), the residuals and camera masks when ``meta`` has them for the same
 shape, and the analog channels when they fit the frame count. C3D → C3D therefore preserves
-coordinates to float32 precision. Model outputs are not written (markers only).
+coordinates to float32 precision. Model outputs are written after the markers with the POINT
+groups that list them (``model_outputs=False`` writes markers only).
 """
 
 from __future__ import annotations
@@ -362,7 +363,7 @@ def write(trajectories: Trajectories, path: str | Path, **options) -> None:
 
 
 def to_bytes(trajectories: Trajectories, *, units: str | float = "mm", up: str = "Z", analog: bool = True,
-             source: Source = None) -> bytes:
+             model_outputs: bool = True, source: Source = None) -> bytes:
     """The bytes of a C3D file (Intel, float storage) holding ``trajectories``.
 
     Parameters
@@ -370,6 +371,8 @@ def to_bytes(trajectories: Trajectories, *, units: str | float = "mm", up: str =
     units : ``POINT:UNITS`` of the output (default ``"mm"``)
     up : ``"Z"`` (default) or ``"Y"``
     analog : also write ``meta["analog"]`` when it has ``frames × samples-per-frame`` rows
+    model_outputs : also write ``trajectories.model_outputs`` as POINTs after the markers, listed in
+        ``POINT:ANGLES`` … and ``POINT:TYPE_GROUPS`` as Vicon does, so that they read back apart
     """
     import c3d as pyc3d
 
@@ -397,6 +400,13 @@ def to_bytes(trajectories: Trajectories, *, units: str | float = "mm", up: str =
         if cams.shape == (F, M):
             pts[..., 4] = cams
     pts[invalid, 3] = -1.0
+    out_groups: dict[str, list[str]] = {}
+    mo = t.model_outputs if model_outputs else None
+    if mo is not None and mo.names:
+        pts, labels, out_groups = _with_outputs(pts, labels, mo, C, s)
+        if len(labels) > 255:
+            raise FormatError(source, "parameter POINT:LABELS",
+                              f"C3D stores at most 255 points; {M} markers and {len(mo.names)} model outputs are more")
 
     an = meta.get("analog") if analog else None
     apf, A, values = 0, 0, None
@@ -416,6 +426,7 @@ def to_bytes(trajectories: Trajectories, *, units: str | float = "mm", up: str =
             w = pyc3d.Writer(point_rate=t.rate, analog_rate=t.rate * apf, point_scale=point_scale,
                              point_units=unit_name)
             w.set_point_labels(labels)
+            _write_output_groups(w, out_groups, mo.units if mo is not None else {})
             if A:
                 w.set_analog_labels([str(x)[:255].encode("ascii", "replace").decode("ascii") or " "
                                      for x in (list(an.get("labels", ())) + [""] * A)[:A]])
@@ -431,3 +442,44 @@ def to_bytes(trajectories: Trajectories, *, units: str | float = "mm", up: str =
         except Exception as exc:
             raise FormatError(source, "writing", f"py-c3d cannot write it ({type(exc).__name__}: {exc})") from None
     return buf.getvalue()
+
+
+_GROUP_OF_KIND = {"angle": ("ANGLES", "ANGLE"), "force": ("FORCES", "FORCE"), "moment": ("MOMENTS", "MOMENT"),
+                  "power": ("POWERS", "POWER"), "scalar": ("SCALARS", "SCALAR"),
+                  "reaction": ("REACTIONS", "REACTION"), "other": ("OTHERS", "OTHER")}
+
+
+def _with_outputs(pts: np.ndarray, labels: list[str], mo: ModelOutputs, C: np.ndarray,
+                  s: float) -> tuple[np.ndarray, list[str], dict[str, list[str]]]:
+    """Marker points ``(F, M, 5)`` followed by the model outputs (position kinds back in file units and axes)."""
+    is_pos = np.array([k in POSITION_KINDS for k in mo.kinds])
+    with np.errstate(all="ignore"):
+        vals = np.where(is_pos[None, :, None], (mo.values @ C) / s, mo.values)  # (F, K, 3)
+    inv = np.isnan(vals).any(axis=-1)
+    extra = np.zeros(vals.shape[:2] + (5,), dtype=np.float32)
+    extra[..., :3] = np.where(inv[..., None], 0.0, vals)
+    extra[inv, 3] = -1.0
+    names = [n.encode("ascii", "replace").decode("ascii") or " " for n in mo.names]
+    groups: dict[str, list[str]] = {}
+    for n, k in zip(names, mo.kinds):
+        if k in _GROUP_OF_KIND:
+            groups.setdefault(k, []).append(n)
+    return np.concatenate([pts, extra], axis=1), labels + names, groups
+
+
+def _write_output_groups(w, groups: dict[str, list[str]], units: dict) -> None:
+    """``POINT:TYPE_GROUPS``, one label list per kind and the kinds' units, as Nexus writes them."""
+    import c3d as pyc3d
+
+    if not groups:
+        return
+    g = w.point_group
+    pairs = [name for k in groups for name in _GROUP_OF_KIND[k]]
+    text, width = pyc3d.Writer.pack_labels(pairs)
+    g.add_str("TYPE_GROUPS", "model output groups (plural, singular)", text, width, len(pairs))
+    for kind, names in groups.items():
+        text, width = pyc3d.Writer.pack_labels(names)
+        g.add_str(_GROUP_OF_KIND[kind][0], f"{kind} outputs", text, width, len(names))
+    for kind, unit in units.items():
+        if kind in _GROUP_OF_KIND and unit:
+            g.add_str(f"{_GROUP_OF_KIND[kind][1]}_UNITS", f"{kind} units", str(unit), len(str(unit)))
