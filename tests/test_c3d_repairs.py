@@ -23,6 +23,7 @@ from mocap.io.c3d_params import (
     parse_header,
     parse_parameters,
 )
+from mocap.io.c3d_points import classify_points, virtual_points
 from mocap.labels import match_labels, normalise_label, strip_prefix
 from mocap.markers import Trajectories
 from mocap.model_outputs import ModelOutputs, compare_angles
@@ -205,3 +206,22 @@ def test_model_outputs_survive_a_c3d_round_trip(tmp_path):
     np.testing.assert_allclose(back.positions, t.positions, rtol=1e-6, atol=1e-9, equal_nan=True)
     c3d.write(t, tmp_path / "markers.c3d", model_outputs=False)
     assert load(tmp_path / "markers.c3d").model_outputs is None
+
+
+def test_segment_axes_need_all_four_points():
+    empty = ParameterSection(84, {}, (), 0)
+    labels = ["PELO", "PELP", "PELA", "PELL", "LFEO", "LFEP", "LFEA", "o_Trunk", "x_Trunk", "y_Trunk", "z_Trunk",
+              "ORIGINPelvis", "AXISXPelvis", "AXISYPelvis", "AXISZPelvis", "LASI", "LHJC"]
+    kinds = classify_points(labels, empty)
+    axes = [lb for lb, k in zip(labels, kinds) if k == "segment_axis"]
+    assert axes == ["PELO", "PELP", "PELA", "PELL", "o_Trunk", "x_Trunk", "y_Trunk", "z_Trunk",
+                    "ORIGINPelvis", "AXISXPelvis", "AXISYPelvis", "AXISZPelvis"]  # LFE* lacks LFEL
+    assert virtual_points(labels) == ("LHJC",)
+
+
+def test_trc_nummarkers_disagreeing_with_names_and_rows():
+    lines = (DATA / "opensim/subject01_walk1.trc").read_text().splitlines()
+    lines[2] = lines[2].replace("\t41\t", "\t40\t", 1)
+    with pytest.warns(FormatWarning, match="NumMarkers says 40 but the name row and the data rows hold 41"):
+        t = trc.parse(("\n".join(lines) + "\n").encode(), source="m.trc")
+    assert t.n_markers == 41

@@ -330,7 +330,9 @@ def test_trc_numframes_disagreeing_with_the_rows_reads_the_rows_and_warns(value)
 
 
 @pytest.mark.parametrize("edit,place,match", [
-    (lambda L: L.__setitem__(2, L[2].replace("\t41\t", "\t42\t", 1)), "line 4", "NumMarkers is 42"),
+    # a name missing from the name row while NumMarkers and the rows say 41 (NumMarkers alone off: a warning)
+    (lambda L: L.__setitem__(3, "\t".join(L[3].split("\t")[:2] + L[3].split("\t")[5:])), "line 4",
+     "NumMarkers is 41 but the name row has 40 names"),
     (lambda L: L.__setitem__(2, L[2].replace("\tmm\t", "\tfurlong\t", 1)), "line 3", "Units: unknown length unit"),
     (lambda L: L.__setitem__(1, L[1].replace("DataRate", "Rate")), "line 2", "header lacks DataRate"),
     (lambda L: L.__setitem__(2, L[2].replace("60.00", "-60", 1)), "line 3", "DataRate must be positive"),

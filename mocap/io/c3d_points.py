@@ -5,8 +5,9 @@ POINT group: ``POINT:TYPE_GROUPS`` pairs a plural and a singular name (``ANGLES`
 ``POINT:ANGLES``, ``POINT:FORCES``, ``POINT:MOMENTS``, ``POINT:POWERS`` (``SCALARS``, ``REACTIONS``)
 list the labels of each kind. Segment axes carry no such list; they come as four points per segment,
 ``<seg>O``/``P``/``A``/``L`` (origin, proximal, anterior, lateral: ``PELO PELP PELA PELL``) or
-``ORIGIN<seg>``/``AXISX<seg>``/``AXISY<seg>``/``AXISZ<seg>``, and only a complete set of four is
-taken as axes (a marker set seldom has four names that differ only by those letters).
+``ORIGIN<seg>``/``AXISX<seg>``/``AXISY<seg>``/``AXISZ<seg>`` or ``o_<seg>``/``x_``/``y_``/``z_<seg>``,
+and only a complete set of four is taken as axes (a marker set seldom has four names that differ
+only by those letters).
 
 Joint centres computed by a model (``LHJC``, ``RKJC``, ``LCalJC``) stay markers — a marker set can
 use them as virtual markers at a joint's origin — but are listed by :func:`virtual_points`.
@@ -27,6 +28,8 @@ _KNOWN = {"ANGLES": "angle", "FORCES": "force", "MOMENTS": "moment", "POWERS": "
 _UNITS = {"angle": "POINT:ANGLE_UNITS", "force": "POINT:FORCE_UNITS", "moment": "POINT:MOMENT_UNITS",
           "power": "POINT:POWER_UNITS", "scalar": "POINT:SCALAR_UNITS", "reaction": "POINT:REACTION_UNITS"}
 _JC = re.compile(r"JC\d*$", re.IGNORECASE)
+# origin and three axis points of a segment, by prefix (upper case): ORIGINPelvis/AXISXPelvis…, o_Trunk/x_Trunk…
+_AXIS_FAMILIES = (("ORIGIN", "AXISX", "AXISY", "AXISZ"), ("O_", "X_", "Y_", "Z_"))
 
 
 def _type_groups(ps: ParameterSection) -> dict[str, str]:
@@ -66,10 +69,12 @@ def _is_axis_point(label: str, present: set[str]) -> bool:
         base = label[:-1]
         if all(base + c in present for c in "OPAL"):
             return True
-    for head in ("ORIGIN", "AXISX", "AXISY", "AXISZ"):
-        if label.startswith(head) and len(label) > len(head):
-            seg = label[len(head):]
-            return all(h + seg in present for h in ("ORIGIN", "AXISX", "AXISY", "AXISZ"))
+    for family in _AXIS_FAMILIES:
+        for head in family:
+            if label.startswith(head) and len(label) > len(head):
+                seg = label[len(head):]
+                if all(h + seg in present for h in family):
+                    return True
     return False
 
 

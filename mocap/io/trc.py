@@ -104,8 +104,10 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
     rows = [i for i in range(5, len(lines)) if lines[i].strip()]
     notes: list[str] = []
     if len(labels) != n_markers:
-        widths = {len(_row_fields(lines[i])) for i in rows[:50]}
-        if rows and widths == {2 + 3 * len(labels)}:
+        # the widest row up to its last non-blank field (rows may end in blank fields or a tab)
+        width_used = max((max((k + 1 for k, x in enumerate(_row_fields(lines[i])) if x.strip()), default=0)
+                          for i in rows), default=0)
+        if width_used == 2 + 3 * len(labels):
             notes.append(f"line 3: NumMarkers says {n_markers} but the name row and the data rows hold "
                          f"{len(labels)} markers; read {len(labels)}")
             n_markers = len(labels)
