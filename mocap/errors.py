@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["MocapError", "FormatError", "SpecificationError", "MocapWarning", "FormatWarning"]
+__all__ = ["FormatError", "FormatWarning", "MocapError", "MocapWarning", "SpecificationError"]
 
 
 class MocapError(Exception):

@@ -21,6 +21,8 @@ import re
 from collections.abc import Sequence
 from typing import NamedTuple
 
+import numpy as np
+
 __all__ = ["RULES", "LabelMatch", "match_labels", "normalise_label", "strip_prefix"]
 
 RULES = ("exact", "prefix", "case", "separator")
@@ -66,6 +68,12 @@ class LabelMatch(NamedTuple):
     unmatched_set: tuple[str, ...]
     unmatched_capture: tuple[str, ...]
     ambiguous: dict[str, tuple[str, ...]]
+
+    def indices(self, capture: Sequence[str], marker_set: Sequence[str]) -> np.ndarray:
+        """(len(marker_set),) int: the capture column of each marker-set name, −1 where unmatched."""
+        col = {str(c): i for i, c in enumerate(capture)}
+        return np.array([col[self.pairs[str(n)]] if str(n) in self.pairs else -1 for n in marker_set],
+                        dtype=np.int64)
 
     def counts(self) -> dict[str, int]:
         """How many pairs each rule made (every rule listed, 0 when unused)."""

@@ -58,6 +58,15 @@ class SampleValidity(NamedTuple):
         """Only the markers with at least one invalid sample, for a warning naming them."""
         return {n: r for n, r in self.report.items() if r["invalid"]}
 
+    def describe(self, limit: int = 12) -> str:
+        """One line naming the flagged markers and their counts by reason (``""`` when none)."""
+        items = [f"{n} ({', '.join(f'{r[k]} {k}' for k in REASONS if r[k])})" for n, r in self.flagged().items()]
+        if not items:
+            return ""
+        total = int(self.mask.sum())
+        more = f", … (+{len(items) - limit})" if len(items) > limit else ""
+        return f"{total} samples are not data: " + ", ".join(items[:limit]) + more
+
 
 def _frozen(p: np.ndarray, valid: np.ndarray, *, tol: float, min_run: int, body_motion: float,
             neighbours: int = 3) -> np.ndarray:

@@ -173,6 +173,8 @@ def test_labels_normalise_and_match():
     assert m.rules == {"RKNE": "prefix", "LKNE": "case", "R_Heel": "separator", "LHEE": "exact", "RASI": "exact"}
     assert m.unmatched_set == ("C7",) and m.unmatched_capture == ("X:RASI",)
     assert m.counts() == {"exact": 2, "prefix": 1, "case": 1, "separator": 1}
+    np.testing.assert_array_equal(m.indices(["A22:RKNE", "A22:lkne", "R.Heel", "LHEE", "RASI", "X:RASI"],
+                                            ["RKNE", "LKNE", "R_Heel", "LHEE", "RASI", "C7"]), [0, 1, 2, 3, 4, -1])
     amb = match_labels(["A:LKNE", "B:LKNE"], ["LKNE"])
     assert amb.pairs == {} and "LKNE" in amb.ambiguous
     assert "not in the capture: C7" in m.report()
@@ -193,6 +195,14 @@ def test_trc_doubled_tabs_and_a_slow_time_column():
     with pytest.warns(FormatWarning, match=r"DataRate says 60 Hz but the Time column steps by 0.1 s \(10 Hz\)"):
         slow = trc.parse(("\n".join(ten) + "\n").encode(), source="slow.trc")
     assert slow.rate == 10.0
+    ms = list(src)  # a Time column in milliseconds that agrees with DataRate keeps the rate
+    for i in range(6, len(ms)):
+        f = ms[i].split("\t")
+        if len(f) > 2:
+            f[1] = f"{(i - 6) * 1000 / 60:.6f}"
+            ms[i] = "\t".join(f)
+    with pytest.warns(FormatWarning, match="looks like milliseconds"):
+        assert trc.parse(("\n".join(ms) + "\n").encode()).rate == 60.0
 
 
 def test_model_outputs_survive_a_c3d_round_trip(tmp_path):

@@ -111,3 +111,4 @@ def test_mask_sets_nan_and_keeps_the_report():
     assert masked.missing[:, 3].all() and masked.missing.sum() == t.missing.sum() + t.n_frames - t.missing[:, 3].sum()
     assert masked.meta["sample_validity"][t.names[3]]["zero"] == t.n_frames
     assert list(v.flagged()) == [t.names[3]]
+    assert v.describe() == f"{t.n_frames} samples are not data: {t.names[3]} ({t.n_frames} zero)"

@@ -191,6 +191,9 @@ def _rate_from_times(rate: float, steps: np.ndarray, rows: list[int]) -> tuple[f
     steady = float(np.mean(np.abs(finite - step) <= 0.05 * step))
     if abs(step * rate - 1.0) <= 0.05 or steady < 0.9:
         return rate, None
+    if abs(step * rate / 1000.0 - 1.0) <= 0.05:  # times in milliseconds agree with DataRate: not a rate problem
+        return rate, (f"line {rows[0] + 1}: the Time column steps by {step:g} at DataRate {rate:g} Hz: it looks "
+                      "like milliseconds; DataRate is kept")
     new = float(f"{1.0 / step:.9g}")  # 1 / 0.04 is 24.99999999999998
     return new, (f"line {rows[0] + 1}: DataRate says {rate:g} Hz but the Time column steps by {step:g} s "
                  f"({new:g} Hz) in {steady:.0%} of its rows; the rate is taken from the Time column: {new:g} Hz")
