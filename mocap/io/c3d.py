@@ -455,7 +455,7 @@ def _with_outputs(pts: np.ndarray, labels: list[str], mo: ModelOutputs, C: np.nd
     is_pos = np.array([k in POSITION_KINDS for k in mo.kinds])
     with np.errstate(all="ignore"):
         vals = np.where(is_pos[None, :, None], (mo.values @ C) / s, mo.values)  # (F, K, 3)
-    inv: np.ndarray = np.isnan(vals).any(axis=-1)  # (F, K)
+    inv = np.asarray(np.isnan(vals).any(axis=-1), dtype=bool)  # (F, K)
     extra = np.zeros(vals.shape[:2] + (5,), dtype=np.float32)
     extra[..., :3] = np.where(inv[..., None], 0.0, vals)
     extra[inv, 3] = -1.0
