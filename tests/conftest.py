@@ -5,6 +5,8 @@
 - ``chromium``: Debian's ``chromium`` driven by Playwright (never Playwright's own browser downloads);
   skipped, saying which part is missing, when the browser or the ``playwright`` package is absent.
 - ``web_server(directory)``: serves a directory on 127.0.0.1 from a thread; returns the base URL.
+- ``shared_data``: ``../shared/data`` beside the repository (real corpora, OpenSim trials) for the slow
+  tests that read it; skipped, saying so, where it is absent.
 - ``gl_ctx`` / ``gl``: ONE headless OpenGL context for the session, checked for errors around each test
   (``gl``). Without EGL the GL tests skip, saying why — unless ``CI`` or ``RENDER_REQUIRE_GL`` is set,
   where a missing context fails.
@@ -119,3 +121,23 @@ def gl(gl_ctx):
     yield gl_ctx
     after = gl_ctx.error
     assert after == "GL_NO_ERROR", f"the test left a GL error: {after}"
+
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _shared_data() -> Path | None:
+    """``../shared/data`` relative to the repository root (a git worktree one level deeper looks one up)."""
+    for base in (ROOT.parent, ROOT.parent.parent):
+        if (base / "shared" / "data").is_dir():
+            return base / "shared" / "data"
+    return None
+
+
+@pytest.fixture(scope="session")
+def shared_data() -> Path:
+    """The shared real-data folder (corpora, OpenSim trials); skips the test, saying so, when it is absent."""
+    path = _shared_data()
+    if path is None:
+        pytest.skip("the shared data folder ../shared/data (next to the repository) is not on this machine")
+    return path
