@@ -8,7 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-__all__ = ["FormatError", "FormatWarning", "MocapError", "MocapWarning", "SpecificationError"]
+__all__ = ["FormatError", "FormatWarning", "FrameWarning", "MocapError", "MocapWarning", "SpecificationError"]
 
 
 class MocapError(Exception):
@@ -47,4 +47,13 @@ class FormatWarning(MocapWarning):
     The message names the file, the place, every stated value and the one that was used::
 
         FormatWarning: walk.trc, line 3: NumFrames says 900 but the file holds 73 data rows; read 73
+    """
+
+
+class FrameWarning(MocapWarning):
+    """The data disagree with the up axis or the unit a file was read with, or cannot confirm them.
+
+    The message names the file, what was used, what the data look like and the option that fixes it::
+
+        FrameWarning: walk.trc: read as Y up, but the markers look Z up (…); … read it with --up Z
     """

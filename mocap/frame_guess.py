@@ -31,6 +31,7 @@ from __future__ import annotations
 
 import math
 import re
+import warnings
 from collections.abc import Sequence
 from dataclasses import dataclass
 
@@ -39,7 +40,7 @@ import numpy as np
 from mocap.units import UP_AXES, zup_from_up
 
 __all__ = ["CANDIDATE_UNITS", "LANDMARK_TOKENS", "FrameGuess", "guess_capture_frame", "guess_skeleton_frame",
-           "landmark_class"]
+           "landmark_class", "upright_problem"]
 
 #: Standard units a file may be in (metres per unit); ``cmu`` is the CMU BVH conversions' 1/0.45 inch.
 CANDIDATE_UNITS = {"m": 1.0, "dm": 0.1, "cm": 0.01, "mm": 0.001, "in": 0.0254, "ft": 0.3048,
@@ -48,7 +49,8 @@ CANDIDATE_UNITS = {"m": 1.0, "dm": 0.1, "cm": 0.01, "mm": 0.001, "in": 0.0254, "
 #: Name tokens of body landmarks (upper case, after removing a ``subject:`` prefix and side letters).
 LANDMARK_TOKENS = {
     "head": ("HEAD", "HEA", "FHD", "BHD", "THEA", "FHEA", "RHEA", "LHEA", "TOP", "VERTEX", "SKULL", "EAR",
-             "NOSE", "C7", "CLAV", "STRN", "STER", "T10", "SHO", "ACR", "NECK", "CHEST", "SPINE"),
+             "NOSE", "C7", "CLAV", "STRN", "STER", "T10", "SHO", "ACR", "NECK", "CHEST", "SPINE", "BAK", "OFF",
+             "SCAP", "RBAK"),
     "pelvis": ("ASI", "PSI", "ASIS", "PSIS", "SACR", "SAC", "PV", "PELV", "PELVIS", "HIP", "GTR", "ILC",
                "HIPS", "VSAC"),
     "foot": ("TOE", "TOES", "HEE", "HEEL", "ANK", "MT", "MT1", "MT2", "MT5", "FT", "MMAL", "LMAL", "CAL",
@@ -124,6 +126,15 @@ def landmark_class(name: str) -> str | None:
     return None
 
 
+class _quiet(warnings.catch_warnings):
+    """NaN-aware reductions over gaps without numpy's 'empty slice' warnings (the answer is NaN)."""
+
+    def __enter__(self):
+        out = super().__enter__()
+        warnings.simplefilter("ignore", RuntimeWarning)
+        return out
+
+
 # --- units from a height ----------------------------------------------------------------------------
 def _units_for_height(extent: float, kind: str, declared: float | None) -> tuple[str | None, float, float, str]:
     """``(unit, metres per unit, confidence, evidence)`` making ``extent`` (file units) a human height."""
@@ -157,7 +168,7 @@ def _landmark_order(p: np.ndarray, classes: list[str | None]) -> tuple[np.ndarra
     counts = {c: len(v) for c, v in idx.items()}
     if not idx["foot"] or not (idx["head"] or idx["pelvis"]):
         return None
-    with np.errstate(all="ignore"):
+    with _quiet():
         centre = {c: np.nanmedian(np.nanmean(p[:, v], axis=1), axis=0) for c, v in idx.items() if v}
     upper = centre.get("head", centre.get("pelvis"))
     if upper is None or not np.all(np.isfinite(upper)) or not np.all(np.isfinite(centre["foot"])):
@@ -178,18 +189,20 @@ def _floor_scores(p: np.ndarray, rate: float | None) -> dict[str, float]:
     q = p[enough]
     if q.shape[0] < 10:
         return {u: 0.5 for u in UP_AXES}
-    travel = float(np.nanmax(np.ptp(np.nanmedian(q, axis=1), axis=0)))  # how far the figure moves
+    with _quiet():
+        travel = float(np.nanmax(np.ptp(np.nanmedian(q, axis=1), axis=0)))  # how far the figure moves
     for u in UP_AXES:
         h = q @ _AXIS_VECTORS[u]  # (F, M), NaN where missing
-        with np.errstate(all="ignore"):
+        with _quiet():
             low_idx = np.nanargmin(np.where(np.isnan(h), np.inf, h), axis=1)
             high_idx = np.nanargmax(np.where(np.isnan(h), -np.inf, h), axis=1)
         rows = np.arange(h.shape[0])
         low = q[rows, low_idx]
         high = q[rows, high_idx]
-        spread = float(np.nanstd(h[rows, low_idx]))
-        v_low = float(np.nanmedian(np.linalg.norm(np.diff(low, axis=0), axis=1)))
-        v_high = float(np.nanmedian(np.linalg.norm(np.diff(high, axis=0), axis=1)))
+        with _quiet():
+            spread = float(np.nanstd(h[rows, low_idx]))
+            v_low = float(np.nanmedian(np.linalg.norm(np.diff(low, axis=0), axis=1)))
+            v_high = float(np.nanmedian(np.linalg.norm(np.diff(high, axis=0), axis=1)))
         still = v_high / (v_high + v_low) if (v_high + v_low) > 0 else 0.5
         flat = 1.0 / (1.0 + spread / max(0.05 * travel, 1e-12)) if travel > 0 else 0.5
         out[u] = 0.5 * still + 0.5 * flat
@@ -232,7 +245,7 @@ def guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *
             upper = "head/trunk" if counts["head"] else "pelvis"
             evidence.append(f"{counts['head'] + counts['pelvis']} {upper} markers sit above {counts['foot']} "
                             f"foot markers along {best}")
-    with np.errstate(all="ignore"):
+    with _quiet():
         extent = np.nanmedian(np.nanmax(p, axis=1) - np.nanmin(p, axis=1), axis=0)  # (3,) per-frame extent
     if np.all(np.isfinite(extent)) and extent.max() > 0:
         for u in UP_AXES:
@@ -315,3 +328,20 @@ def guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[
     units, s, units_conf, why = _units_for_height(height, kind, declared_metres_per_unit)
     evidence.append(why)
     return FrameGuess(up, units, s, height * s if units else math.nan, up_conf, units_conf, tuple(evidence))
+
+
+def upright_problem(positions: np.ndarray, names: Sequence[str], *, read_up: str = "Z") -> str | None:
+    """Why a capture already in the internal frame (metres, Z up) does not stand up, or None.
+
+    ``positions (F, M, 3)`` internal; ``read_up`` the up axis the file was read with. Only a confident
+    guess counts (a robot's unlabelled markers say nothing); the message names the evidence and the
+    ``--up`` that would have read the file upright.
+    """
+    g = guess_capture_frame(positions, names)
+    if g.up_confidence < 0.5 or g.up == "Z":
+        return None
+    # the data's up, as an axis of the file: internal = C · file, so file_up = Cᵀ · internal_up
+    file_vec = zup_from_up(read_up).T @ _AXIS_VECTORS[g.up]
+    file_up = max(UP_AXES, key=lambda u: float(file_vec @ _AXIS_VECTORS[u]))
+    return (f"the capture does not stand up as read ({read_up} up): the markers look {file_up} up in the file "
+            f"({'; '.join(g.evidence[:2])}); read it with --up {file_up}")

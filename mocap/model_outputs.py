@@ -20,6 +20,7 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.labels import normalise_label
 
 __all__ = ["KINDS", "POSITION_KINDS", "AngleComparison", "ModelOutputs", "compare_angles"]
 
@@ -120,8 +121,6 @@ def compare_angles(outputs: ModelOutputs, angles_deg: Mapping[str, np.ndarray]) 
     One :class:`AngleComparison` per name found in both, in the order of ``angles_deg``. The
     difference is wrapped to (−180, 180] so a 359° vs −1° pair counts as 0°.
     """
-    from mocap.labels import normalise_label
-
     stored = {normalise_label(n): k for k, (n, kind) in enumerate(zip(outputs.names, outputs.kinds))
               if kind == "angle"}
     out = []

@@ -247,7 +247,7 @@ def test_invalid_options_are_refused(field, value):
 
 def test_a_trial_without_the_marker_set_s_markers_is_refused_by_name():
     tr = Trajectories(("A", "B", "LASI"), np.zeros((5, 3, 3)), 100.0)
-    with pytest.raises(SpecificationError, match="shares only 1 marker.*LASI"):
+    with pytest.raises(SpecificationError, match="share only 1 marker name"):
         calibrate(tr, RIG.markers)
 
 

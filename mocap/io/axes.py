@@ -12,9 +12,10 @@ import math
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.frame_guess import FrameGuess, guess_capture_frame
 from mocap.units import UP_AXES, metres_per_unit, zup_from_up
 
-__all__ = ["UNIT_NAMES", "guess_up", "resolve_units", "resolve_up"]
+__all__ = ["UNIT_NAMES", "frame_notes", "guess_up", "resolve_units", "resolve_up"]
 
 #: Canonical short names of the length units the formats use.
 UNIT_NAMES = ("m", "cm", "mm", "dm", "in", "ft")
@@ -51,32 +52,27 @@ def resolve_up(up: str) -> tuple[str, np.ndarray]:
     return letter, zup_from_up(letter)
 
 
-def guess_up(positions_file: np.ndarray) -> str | None:
-    """Guess whether raw marker coordinates ``(F, M, 3)`` (file axes) of a person are Y-up or Z-up.
+def guess_up(positions_file: np.ndarray, names=()) -> str | None:
+    """The up axis of raw marker coordinates ``(F, M, 3)`` (file axes) of a person, or None where the
+    data do not decide (:func:`mocap.frame_guess.guess_capture_frame` with low confidence). Robots and
+    cars are not people: this is a check, not a default."""
+    g = guess_capture_frame(positions_file, names)
+    return None if g.up_confidence < 0.5 else g.up
 
-    The vertical axis is the one along which the figure is tallest within a frame (head to feet
-    spans 1.5-1.9 m; shoulder width or stride rarely exceeds 1 m). Returns ``"Y"``, ``"Z"`` or
-    ``None`` when the data do not decide (fewer than 3 valid markers in every frame, or the two
-    extents within 20 % of each other). Meant for hints, not as a default: robots and cars are not
-    people.
-    """
-    p = np.asarray(positions_file, dtype=float)
-    if p.ndim != 3 or p.shape[-1] != 3 or p.shape[0] == 0:
-        return None
-    valid = ~np.isnan(p).any(axis=-1)
-    enough = valid.sum(axis=1) >= 3
-    if not enough.any():
-        return None
-    with np.errstate(all="ignore"):
-        q = np.where(valid[..., None], p, np.nan)[enough]
-        extent = np.nanmax(q, axis=1) - np.nanmin(q, axis=1)  # (F', 3)
-        med = np.nanmedian(extent, axis=0)
-    ey, ez = float(med[1]), float(med[2])
-    if not (math.isfinite(ey) and math.isfinite(ez)) or max(ey, ez) <= 0:
-        return None
-    if ez > 1.2 * ey:
-        return "Z"
-    if ey > 1.2 * ez:
-        return "Y"
-    return None
 
+def frame_notes(g: FrameGuess, *, up: str, metres_per_unit: float) -> list[str]:
+    """The warnings a reader raises when the data (``g``) disagree with the ``up`` axis and unit it is
+    about to use: each names the evidence and the option that fixes it; a guess too weak to check
+    anything says so too."""
+    notes: list[str] = []
+    if g.up_confidence >= 0.5 and g.up != up:
+        notes.append(f"read as {up} up, but the data look {g.up} up ({'; '.join(g.evidence)}); "
+                     f"if the figure lies on its side, read it with --up {g.up}")
+    if g.units_confidence >= 0.5 and g.units is not None and not math.isclose(g.metres_per_unit, metres_per_unit,
+                                                                              rel_tol=1e-6):
+        notes.append(f"read in units of {metres_per_unit:g} m, which makes the figure "
+                     f"{g.height_m / g.metres_per_unit * metres_per_unit:.3g} m tall; the data look like "
+                     f"{g.units} ({g.height_m:.2f} m); if so, read it with --units {g.units}")
+    if g.low_confidence:
+        notes.append(f"the up axis and units could not be checked against the data ({g.describe()})")
+    return notes

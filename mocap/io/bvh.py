@@ -68,8 +68,9 @@ from pathlib import Path
 import numpy as np
 
 from mocap.atomic import atomic_write_bytes
-from mocap.errors import FormatError, SpecificationError
-from mocap.io.axes import resolve_units, resolve_up
+from mocap.errors import FormatError, FrameWarning, SpecificationError
+from mocap.frame_guess import guess_skeleton_frame
+from mocap.io.axes import frame_notes, resolve_units, resolve_up
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
 from mocap.motion import Motion
 from mocap.rotations import AXIS_VECTORS, euler_from_matrix, matrix_from_axis_angle
@@ -151,15 +152,23 @@ def parse(data: bytes, *, source: Source = None, units: str | float = "auto", up
     for j, n in enumerate(nodes):
         rest[j] = (rest[n.parent] if n.parent >= 0 else 0.0) + np.asarray(n.offset)
     size = float(np.max(np.ptp(rest, axis=0)))
+    names = _joint_names(nodes, source)
+    parents = np.array([n.parent for n in nodes], dtype=np.int64)
+    frame = guess_skeleton_frame(rest, names, parents,
+                                 declared_metres_per_unit=None if fixed_units is None else fixed_units[1])
     guess = None
     if fixed_units is None:
-        unit_name, guess = _guess_units(size)
-        scale = resolve_units(unit_name)[1]
+        if frame.units_confidence >= 0.5 and frame.units is not None:
+            s_m = frame.metres_per_unit
+            unit_name = frame.units if frame.units != "cmu" else f"{s_m:.12g}"
+            scale = s_m
+            guess = {"rest_size": size, "units": unit_name, "in_band": True, "evidence": list(frame.evidence)}
+        else:
+            unit_name, guess = _guess_units(size)
+            scale = resolve_units(unit_name)[1]
     else:
         unit_name, scale = fixed_units
 
-    names = _joint_names(nodes, source)
-    parents = np.array([n.parent for n in nodes], dtype=np.int64)
     offsets = np.zeros((len(nodes), 3))
     joint_dofs: list[tuple[Dof, ...]] = []
     replaced: dict[str, tuple[float, float, float]] = {}
@@ -197,13 +206,25 @@ def parse(data: bytes, *, source: Source = None, units: str | float = "auto", up
         "source_units": unit_name,
         "source_up": up_letter,
         "units_guess": guess,
+        "frame_guess": frame.to_dict(),
         "rest_size": size,
         "frame_time": frame_time,
         "bvh_end_sites": tuple(names[j] for j, n in enumerate(nodes) if n.end_site),
         "bvh_offsets": replaced,
         "bvh_root_offset": root_offset,
     }
-    return Motion(skeleton, q, rate, meta)
+    motion = Motion(skeleton, q, rate, meta)
+    if frame.low_confidence or frame.up != up_letter:
+        # a rest pose need not stand (some exporters lie it along an axis): ask the motion's middle frame
+        mid = motion.frames(slice(motion.n_frames // 2, motion.n_frames // 2 + 1)).joint_positions()[0]
+        posed = guess_skeleton_frame(mid @ C / scale, names, parents, declared_metres_per_unit=scale)
+        if not posed.low_confidence and (posed.up == up_letter or frame.low_confidence):
+            frame = posed
+            meta["frame_guess"] = dict(frame.to_dict(), pose="middle frame")
+    where = Path(str(source)).name if source is not None else "<data>"
+    for note in frame_notes(frame, up=up_letter, metres_per_unit=scale):
+        warnings.warn(FrameWarning(f"{where}: {note}"), stacklevel=2)
+    return motion
 
 
 def _guess_units(size: float) -> tuple[str, dict]:

@@ -57,8 +57,9 @@ from pathlib import Path
 import numpy as np
 
 from mocap.atomic import atomic_write_bytes
-from mocap.errors import FormatError, FormatWarning, SpecificationError
-from mocap.io.axes import guess_up, resolve_units, resolve_up
+from mocap.errors import FormatError, FormatWarning, FrameWarning, SpecificationError
+from mocap.frame_guess import guess_capture_frame
+from mocap.io.axes import frame_notes, resolve_units, resolve_up
 from mocap.io.c3d_layout import Layout, solve_layout
 from mocap.io.c3d_params import (
     BLOCK,
@@ -160,11 +161,15 @@ def parse(data: bytes, *, source: Source = None, up: str = "Z", units: str | flo
         zero[:, mo] = False
         xyz = np.where(zero[..., None], np.nan, xyz)
         residual = np.where(zero, np.nan, residual)
-    guessed = None
+    guess = guess_capture_frame(xyz[:, mk], [labels[i] for i in mk],
+                                declared_metres_per_unit=scale if units is None and fields["units"] else None)
+    guessed = guess.up if guess.up_confidence >= 0.5 else None
     if auto_up:
-        guessed = guess_up(xyz[:, mk])
         up = guessed or "Z"
     up_letter, C = resolve_up(up)
+    name = Path(source).name if source is not None else "<data>"
+    for n in frame_notes(guess, up=up_letter, metres_per_unit=scale):
+        warnings.warn(FrameWarning(f"{name}: {n}"), stacklevel=2)
     outputs = None
     if mo:
         raw = xyz[:, mo]
@@ -172,7 +177,6 @@ def parse(data: bytes, *, source: Source = None, up: str = "Z", units: str | flo
         values = np.where(is_pos[None, :, None], (raw * scale) @ C.T, raw)
         outputs = ModelOutputs(unique_names([labels[i] for i in mo]), tuple(str(kinds[i]) for i in mo), values,
                                output_units(ps))
-    name = Path(source).name if source is not None else "<data>"
     for n in notes:
         warnings.warn(FormatWarning(f"{name}: {n}"), stacklevel=2)
     n_blocks = data[(header.parameter_block - 1) * BLOCK + 2]
@@ -187,6 +191,7 @@ def parse(data: bytes, *, source: Source = None, up: str = "Z", units: str | flo
         "groups": list(ps.groups),
         "warnings": notes,
         "up_guess": guessed,
+        "frame_guess": guess.to_dict(),
         "file_units": fields["units"],
         "units_assumed": fields["units"] is None and units is None,
         "layout": {"points": layout.n_points, "frames": layout.n_frames, "analog_words": layout.analog_words},

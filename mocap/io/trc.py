@@ -29,8 +29,9 @@ from pathlib import Path
 import numpy as np
 
 from mocap.atomic import atomic_write_bytes
-from mocap.errors import FormatError, FormatWarning, SpecificationError
-from mocap.io.axes import guess_up, resolve_units, resolve_up
+from mocap.errors import FormatError, FormatWarning, FrameWarning, SpecificationError
+from mocap.frame_guess import guess_capture_frame
+from mocap.io.axes import frame_notes, resolve_units, resolve_up
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
 from mocap.markers import Trajectories, unique_names
 
@@ -140,18 +141,20 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
     frames = np.array([parse_float(t, source, f"line {i + 1}", "Frame#") for t, i in zip(frame_tok, rows)])
     times = np.array([parse_float(t, source, f"line {i + 1}", "Time") for t, i in zip(time_tok, rows)])
 
-    guessed = None
+    name = Path(source).name if source is not None else "<data>"
+    guess = guess_capture_frame(values, labels, declared_metres_per_unit=scale if units is None else None)
+    guessed = guess.up if guess.up_confidence >= 0.5 else None
     if auto_up:
-        guessed = guess_up(values)
         up = guessed or "Y"
     up_letter, C = resolve_up(up)
+    for n in frame_notes(guess, up=up_letter, metres_per_unit=scale):
+        warnings.warn(FrameWarning(f"{name}: {n}"), stacklevel=2)
     positions = (values * scale) @ C.T
     steps = np.diff(times)
     rate, note = _rate_from_times(rate, steps, rows)
     if note:
         notes.append(note)
     uniform = bool(np.all(np.abs(steps - 1.0 / rate) <= 0.5 / rate)) if steps.size else True
-    name = Path(source).name if source is not None else "<data>"
     for n in notes:
         warnings.warn(FormatWarning(f"{name}, {n}"), stacklevel=2)
     first = int(frames[0]) if n_frames and float(frames[0]).is_integer() and abs(frames[0]) < 2**31 else 1
@@ -163,6 +166,7 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
         "frame_numbers": frames,
         "uniform_times": uniform,
         "up_guess": guessed,
+        "frame_guess": guess.to_dict(),
         "file_units": file_units,
         "warnings": notes,
     }

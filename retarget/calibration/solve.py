@@ -37,6 +37,7 @@ import time
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.frame_guess import upright_problem
 from mocap.markers import MarkerSet, MarkerSpec, Trajectories
 from mocap.skeleton import Skeleton
 from retarget.calibration.frames import (
@@ -63,6 +64,7 @@ from retarget.calibration.report import (
     still_joints,
     structural_gaps,
 )
+from retarget.ik.matching import match_marker_names
 
 __all__ = ["calibrate"]
 
@@ -116,25 +118,26 @@ def _trial_markers(trajectories: Trajectories, marker_set: MarkerSet
                    ) -> tuple[list[str], list[str], list[str], np.ndarray, list[str]]:
     """The trial's markers in the marker set's order: ``(present, absent, ignored, Y (F, M, 3), warnings)``."""
     names = marker_set.names
-    present = [n for n in names if n in trajectories.names]
-    if len(present) < 3:
-        raise SpecificationError(
-            f"the trial shares only {len(present)} marker(s) with the marker set "
-            f"({', '.join(present) or 'none'}); trial markers: {', '.join(trajectories.names[:12])}"
-            f"{' …' if trajectories.n_markers > 12 else ''}; marker set: {', '.join(names[:12])}"
-            f"{' …' if len(names) > 12 else ''}")
+    match = match_marker_names(trajectories.names, names, source="the trial")
+    problem = upright_problem(trajectories.positions, trajectories.names, read_up=trajectories.source_up)
+    if problem is not None:  # a calibration on a figure lying on its side fits garbage with a 200 mm residual
+        raise SpecificationError(f"the trial: {problem}")
+    present = list(match.matched)
     warnings: list[str] = []
-    absent = [n for n in names if n not in trajectories.names]
+    absent = list(match.missing)
     if absent:
         warnings.append(f"{len(absent)} marker(s) of the set are not in the trial and keep their nominal "
                         f"placement: {', '.join(absent)}")
-    ignored = [n for n in trajectories.names if n not in names]
+    if match.renamed:
+        warnings.append("trial labels matched after normalisation: "
+                        + ", ".join(f"{a} -> {b}" for a, b in match.renamed.items()))
+    ignored = list(match.unknown)
     Y_all = np.full((trajectories.n_frames, len(names), 3), np.nan)
-    for m, n in enumerate(names):
-        if n in trajectories.names:
-            Y_all[:, m] = trajectories.positions[:, trajectories.index(n)]
+    for m, col in enumerate(match.indices):
+        if col >= 0:
+            Y_all[:, m] = trajectories.positions[:, col]
     never = [names[m] for m in range(len(names))
-             if names[m] in trajectories.names and not np.isfinite(Y_all[:, m, 0]).any()]
+             if match.indices[m] >= 0 and not np.isfinite(Y_all[:, m, 0]).any()]
     if never:
         warnings.append(f"marker(s) never seen in the trial keep their nominal placement: {', '.join(never)}")
     return present, absent, ignored, Y_all, warnings

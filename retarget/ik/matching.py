@@ -8,6 +8,7 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.labels import match_labels
 
 __all__ = ["MarkerMatch", "match_marker_names"]
 
@@ -19,8 +20,8 @@ class MarkerMatch(NamedTuple):
     matched : marker-set names found in the capture
     missing : marker-set names the capture does not have (their weight is 0 throughout)
     unknown : capture names the marker set does not have (ignored)
-    renamed : capture name → marker-set name, where they matched only after dropping a ``subject:``
-        prefix or ignoring case
+    renamed : capture name → marker-set name, where they matched only after normalisation (a
+        ``subject:`` prefix dropped, case or separators ignored)
     """
 
     indices: np.ndarray
@@ -42,39 +43,18 @@ class MarkerMatch(NamedTuple):
 
 def match_marker_names(capture_names: Sequence[str], marker_names: Sequence[str], *, minimum: int = 3,
                        source: str | None = None) -> MarkerMatch:
-    """Match capture labels to marker-set names: exactly, then without a ``subject:`` prefix, then
-    ignoring case. Raises :class:`SpecificationError` naming the missing and unknown markers when fewer
-    than ``minimum`` match."""
+    """Match capture labels to marker-set names by the project's one label normaliser
+    (:func:`mocap.labels.match_labels`: exactly, then without a ``subject:`` prefix, then ignoring case,
+    then ignoring separators). Raises :class:`SpecificationError` naming the missing and unknown markers
+    when fewer than ``minimum`` match."""
     capture = [str(n) for n in capture_names]
-    used: set[int] = set()
-    indices = np.full(len(marker_names), -1, dtype=np.int64)
-    renamed: dict[str, str] = {}
-
-    def keys(name: str) -> tuple[str, str]:
-        bare = name.rsplit(":", 1)[-1].strip()
-        return bare, bare.upper()
-
-    for level in range(3):
-        for m, name in enumerate(marker_names):
-            if indices[m] >= 0:
-                continue
-            for c, cname in enumerate(capture):
-                if c in used:
-                    continue
-                if level == 0:
-                    ok = cname == name
-                elif level == 1:
-                    ok = keys(cname)[0] == name
-                else:
-                    ok = keys(cname)[1] == name.upper()
-                if ok:
-                    indices[m] = c
-                    used.add(c)
-                    if level:
-                        renamed[cname] = name
-                    break
-    matched = tuple(n for n, i in zip(marker_names, indices) if i >= 0)
-    missing = tuple(n for n, i in zip(marker_names, indices) if i < 0)
+    names = [str(n) for n in marker_names]
+    labels = match_labels(capture, names)
+    indices = labels.indices(capture, names)
+    renamed = {labels.pairs[n]: n for n in names if n in labels.pairs and labels.rules[n] != "exact"}
+    matched = tuple(n for n, i in zip(names, indices) if i >= 0)
+    missing = tuple(n for n, i in zip(names, indices) if i < 0)
+    used = {int(i) for i in indices if i >= 0}
     unknown = tuple(n for c, n in enumerate(capture) if c not in used)
     match = MarkerMatch(indices, matched, missing, unknown, renamed)
     if len(matched) < minimum:
@@ -83,4 +63,3 @@ def match_marker_names(capture_names: Sequence[str], marker_names: Sequence[str]
             f"{where}the capture and the marker set share only {len(matched)} marker name(s) "
             f"(need at least {minimum}); {match.describe()}")
     return match
-

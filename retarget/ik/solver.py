@@ -46,6 +46,7 @@ import time
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.frame_guess import upright_problem
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.markers import MarkerSet, Trajectories
 from mocap.motion import Motion
@@ -255,6 +256,9 @@ class MarkerIK:
         if trajectories.n_frames == 0:
             raise SpecificationError(f"{source or 'the capture'}: no frames to fit")
         match = match_marker_names(trajectories.names, ms.names, source=source)
+        problem = upright_problem(trajectories.positions, trajectories.names, read_up=trajectories.source_up)
+        if problem is not None:  # a fit on a figure lying on its side is garbage that looks converged
+            raise SpecificationError(f"{source or 'the capture'}: {problem}")
         F, M = trajectories.n_frames, ms.n_markers
         pos = np.full((F, M, 3), np.nan)
         have = match.indices >= 0
