@@ -36,7 +36,7 @@ class IKResult:
     motion : Motion, the fitted poses at the capture's rate
     residuals : ndarray (F, M), metres: distance of each model marker from its measurement,
         recomputed with numpy FK from the returned poses (not the solver's own numbers); NaN where a
-        marker is missing in that frame or not in the capture
+        marker is missing in that frame, not in the capture, or has weight 0 in the marker set
     iterations : ndarray (F,) int
     status : ndarray (F,) str, one of :data:`STATUS_NAMES`
     reinitialised : ndarray (F,) bool, frames started from the rigid fit of the root

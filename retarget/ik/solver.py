@@ -322,6 +322,7 @@ class MarkerIK:
         # Residuals from the returned poses with the numpy FK: the report does not repeat the solver's claim.
         model = ms.positions(q_out)  # (F, M, 3)
         residuals = np.linalg.norm(model - pos, axis=-1)
+        residuals[:, ms.weights == 0] = np.nan  # a marker the user switched off is not judged either
         motion = Motion(sk, q_out, trajectories.rate, {"source": source or "", "ik_method": o.method})
         info = dict(self.solver_info, damping=lam, damping_automatic=o.damping is None,
                     noise_estimate_mm=round(noise * 1e3, 4) if math.isfinite(noise) else None)

@@ -22,6 +22,7 @@ from mocap.markers import Trajectories
 from mocap.markersets import placement_sigma
 from mocap.motion import Motion
 from mocap.rigs import Rig
+from mocap.sample_validity import mask_invalid_samples
 from render.clip import ClipRenderer, ClipSpec, Panel, render_video
 from render.video import save_png
 from retarget.calibration import CalibrationOptions, calibrate, save_subject
@@ -35,6 +36,7 @@ from retarget.pipeline.resolve import capture_rig, parse_size, resolve_target
 __all__ = [
     "LOWPASS_HZ",
     "calibrate_subject",
+    "clean_samples",
     "fit_capture",
     "keys_for_motion",
     "keys_for_transfer",
@@ -74,7 +76,7 @@ def calibrate_subject(trial: str | Path | Trajectories, out_json: str | Path, *,
                       markerset: str | None = None, report_json: str | Path | None = None,
                       log: Log | None = None) -> dict:
     """Calibrate a subject on ``trial`` and write it to ``out_json``; returns the calibration report."""
-    traj = load(trial) if not isinstance(trial, Trajectories) else trial
+    traj = clean_samples(load(trial) if not isinstance(trial, Trajectories) else trial, log=log)
     template = capture_rig(None, rig, markerset)
     prior = placement_sigma(markerset) if markerset else None
     extra = {} if prior is None else {"offset_prior": prior}
@@ -87,9 +89,20 @@ def calibrate_subject(trial: str | Path | Trajectories, out_json: str | Path, *,
     return result.report
 
 
-def fit_capture(traj: Trajectories, rig: Rig, *, source: str | None = None, progress: bool = False) -> IKResult:
-    """Marker IK of a capture on ``rig`` (its skeleton and marker set); returns the IK result."""
-    return MarkerIK(rig.markers).solve(traj, progress=progress, source=source)
+def clean_samples(traj: Trajectories, *, log: Log | None = None) -> Trajectories:
+    """``traj`` with samples that are present but not data (exact zeros, frozen values, far from the
+    body: :mod:`mocap.sample_validity`) set to missing; ``log`` is told which markers lost how many."""
+    masked, validity = mask_invalid_samples(traj)
+    if validity.mask.any() and log is not None:
+        log(validity.describe())
+    return masked
+
+
+def fit_capture(traj: Trajectories, rig: Rig, *, source: str | None = None, progress: bool = False,
+                log: Log | None = None) -> IKResult:
+    """Marker IK of a capture on ``rig`` (its skeleton and marker set), after :func:`clean_samples`;
+    returns the IK result."""
+    return MarkerIK(rig.markers).solve(clean_samples(traj, log=log), progress=progress, source=source)
 
 
 def smooth_fit(motion: Motion, cutoff_hz: float = LOWPASS_HZ) -> Motion:
