@@ -240,9 +240,13 @@ def rotation_difference(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
 
 
 def summary(values: np.ndarray, scale: float = 1.0) -> dict:
-    """``{"mean", "median", "max", "count"}`` of ``values × scale`` (NaN entries ignored; zeros if empty)."""
+    """``{"mean", "median", "max", "count"}`` of ``values × scale`` (NaN entries ignored).
+
+    Over nothing (no contact phase to measure skating on, no end effector) the statistics are None,
+    never 0: a figure that could not be measured must not read as a perfect one.
+    """
     v = np.asarray(values, float).reshape(-1) * scale
     v = v[np.isfinite(v)]
     if v.size == 0:
-        return {"mean": 0.0, "median": 0.0, "max": 0.0, "count": 0}
+        return {"mean": None, "median": None, "max": None, "count": 0}
     return {"mean": float(v.mean()), "median": float(np.median(v)), "max": float(v.max()), "count": int(v.size)}

@@ -97,7 +97,9 @@ def run(args: argparse.Namespace) -> int:
     print(f"map   {n_map} joints -> {rep['target']}" + (f" ({from_file} from {args.map_file})" if from_file else "")
           + (f", {len(rep.get('chains', {}))} chain joints" if rep.get("chains") else ""))
     if rep["mode"] == "humanoid":
-        print(f"feet  skating {rep['foot_skating_mm']:.2f} mm per contact phase (plain copy "
+        print("feet  skating not measured: " + rep["not_measured"]["foot_skating_mm"]
+              if rep["foot_skating_mm"] is None else
+              f"feet  skating {rep['foot_skating_mm']:.2f} mm per contact phase (plain copy "
               f"{rep['foot_skating_naive_mm']:.2f} mm), penetration {rep['floor_penetration_mm']:.2f} mm, "
               f"{rep['contact_phases']} phases")
     else:

@@ -407,8 +407,12 @@ def _report(src_motion: Motion, out: Motion, naive: Motion, mapping: JointMappin
         "jitter": mm.mean_abs_acceleration(out.q, out.rate, rot_t),
         "jitter_naive": mm.mean_abs_acceleration(naive.q, out.rate, rot_t),
         "jitter_source": mm.mean_abs_acceleration(src_motion.q, src_motion.rate, src_motion.skeleton.dof_is_rotation),
-        "joint_angle_difference_deg": {"mean": float(diffs_all.mean()) if diffs_all.size else 0.0,
-                                       "max": float(diffs_all.max()) if diffs_all.size else 0.0,
+        "joint_angle_difference_deg": {"mean": float(diffs_all.mean()) if diffs_all.size else None,
+                                       "max": float(diffs_all.max()) if diffs_all.size else None,
                                        "per_joint": per_joint},
         "ik": ik_stats,
+        "not_measured": {k: why for k, why in (
+            ("foot_skating_mm", "no contact phase in the source: the feet never stand still on the floor"),
+            ("end_effector_error_mm", "no end effector mapped"),
+        ) if not (skate.size if k == "foot_skating_mm" else np.size(ee_err))},
     }
