@@ -96,6 +96,15 @@ def _positions_by_name(m: Motion, names) -> np.ndarray:
     return m.joint_positions()[:, idx]
 
 
+def _names_read_back(sk: Skeleton) -> list[str]:
+    """Joint names as a written file reads back: a DOF-less leaf is an End Site, ``<parent>_End``."""
+    out = []
+    for j, name in enumerate(sk.joint_names):
+        p = sk.parents[j]
+        out.append(f"{sk.joint_names[p]}_End" if p >= 0 and not sk.children(j) and not sk.joint_dofs[j] else name)
+    return out
+
+
 @pytest.mark.parametrize("rig", RIG_NAMES)
 @pytest.mark.parametrize("units,up", [("cm", "Y"), ("m", "Z"), ("mm", "Y")])
 def test_bvh_preserves_rig_joint_positions(rig, units, up, tmp_path):
@@ -106,14 +115,21 @@ def test_bvh_preserves_rig_joint_positions(rig, units, up, tmp_path):
     out = tmp_path / f"{rig}.bvh"
     save(m, out, units=units, up=up)
     back = load(out, units=units, up=up)
-    assert set(sk.joint_names) <= set(back.skeleton.joint_names)
+    names = _names_read_back(sk)
+    assert set(names) <= set(back.skeleton.joint_names)
     tol = 2e-5 if units == "m" else 1e-6  # 6 decimals of the output unit, summed down a chain
-    np.testing.assert_allclose(_positions_by_name(back, sk.joint_names), m.joint_positions(), atol=tol)
+    np.testing.assert_allclose(_positions_by_name(back, names), m.joint_positions(), atol=tol)
     # the rest pose is the BVH zero pose
     rest = Motion(sk, sk.zero_pose(1) * 0.0, 60.0)
     zero = Motion(back.skeleton, back.skeleton.zero_pose(1) * 0.0, 60.0)
     if not any(d.kind == "translation" for d in sk.joint_dofs[0]):  # a root without position channels
-        np.testing.assert_allclose(_positions_by_name(zero, sk.joint_names), rest.joint_positions(), atol=tol)
+        np.testing.assert_allclose(_positions_by_name(zero, names), rest.joint_positions(), atol=tol)
+    # three rotation channels on every rotating joint, and an End Site under every leaf
+    text = out.read_text()
+    assert not re.search(r"CHANNELS [12] |CHANNELS \d+( \w+position)* \w+rotation( \w+rotation)?\n", text)
+    assert "CHANNELS 0" not in text or sk.joint_dofs[0] == ()
+    leaves = [j for j in range(sk.n_joints) if not sk.children(j)]
+    assert text.count("End Site") == len(leaves)
 
 
 def test_bvh_native_channels_for_a_bvh_like_rig():
@@ -121,7 +137,7 @@ def test_bvh_native_channels_for_a_bvh_like_rig():
     sk = load_rig("human").skeleton
     rng = np.random.default_rng(3)
     m = Motion(sk, _random_poses(sk, rng, 3), 30.0)
-    back = bvh.parse(bvh.to_text(m).encode(), units="cm")
+    back = bvh.parse(bvh.to_text(m, rotations="native").encode(), units="cm")
     assert back.skeleton.n_dofs == sk.n_dofs
     # every rotation value comes back as ± the original angle
     for j, dofs in enumerate(sk.joint_dofs):
@@ -145,13 +161,15 @@ def test_bvh_bakes_arbitrary_axes_and_rest_rotations():
     rng = np.random.default_rng(5)
     m = Motion(sk, rng.uniform(-2, 2, size=(40, sk.n_dofs)), 100.0)
     text = bvh.to_text(m)
-    assert "CHANNELS 4 Xposition Yposition Zposition Yrotation\n" in text  # slide baked, yaw native
+    # slide baked, yaw native and padded to three channels
+    assert "CHANNELS 6 Xposition Yposition Zposition Yrotation Xrotation Zrotation\n" in text
     assert "CHANNELS 3 Zrotation Xrotation Yrotation\n" in text  # arm: baked Euler angles
     back = bvh.parse(text.encode(), units="cm")
-    np.testing.assert_allclose(_positions_by_name(back, sk.joint_names), m.joint_positions(), atol=1e-6)
+    names = _names_read_back(sk)
+    np.testing.assert_allclose(_positions_by_name(back, names), m.joint_positions(), atol=1e-6)
     # and orientations too: world rotations equal up to the rest orientation of each joint
     Ra = m.world_transforms()[..., :3, :3]
-    Rb = back.world_transforms()[:, [back.skeleton.joint_index(n) for n in sk.joint_names], :3, :3]
+    Rb = back.world_transforms()[:, [back.skeleton.joint_index(n) for n in names], :3, :3]
     A = np.empty((sk.n_joints, 3, 3))
     for j in range(sk.n_joints):
         p = sk.parents[j]

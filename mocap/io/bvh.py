@@ -44,12 +44,20 @@ is the skeleton's frame turned back by ``A_j``, so the BVH zero pose is the skel
 * child OFFSET ``A_parent · offset_j``;
 * rotation channels: if every rotation axis ``A_j · a`` of the joint is ±X/±Y/±Z in the output
   frame (always so for skeletons read from BVH), the DOFs are written as native channels in their
-  order, negated for negative axes, so BVH → BVH round-trips exactly; otherwise ("baked") the joint's
+  order, negated for negative axes, so BVH → BVH round-trips exactly; a joint with one or two such
+  DOFs (a knee, a wrist) gets the missing axes after its own as channels that hold zeros, because
+  Blender's importer (and others) take only 0 or 3 rotation channels (``rotations="native"`` writes
+  the DOFs alone); :func:`mocap.reparametrize.q_for_skeleton` maps the file back exactly. Otherwise ("baked") the joint's
   rotation ``E_j = A_j · R(q_j) · A_jᵀ`` is written as ``Zrotation Xrotation Yrotation`` Euler angles
   (unwrapped over frames);
 * a joint with translation DOFs gets position channels holding its whole translation
   ``A_parent · (offset + Σ t·axis)`` (the REPLACE reading, which is also correct for readers that add
   the OFFSET, because the OFFSET written for such a joint is zero unless it came from a BVH file).
+
+Leaves: a joint without DOFs or children is an ``End Site`` (its name becomes ``<parent>_End`` on
+reading: End Sites have no names in BVH), and a rotating leaf (a hand, a toe) gets an ``End Site`` tip
+that continues its bone for half the bone's length, so that importers which draw bones from joint to
+child (Blender) give it a length; ``leaves="joint"`` writes DOF-less leaves as ``JOINT … CHANNELS 0``.
 
 World joint positions are preserved for any skeleton (the built-in rigs with rest rotations and
 arbitrary DOF layouts included); DOF names and limits are not (BVH cannot store them).
@@ -75,9 +83,14 @@ from mocap.motion import Motion
 from mocap.rotations import AXIS_VECTORS, euler_from_matrix, matrix_from_axis_angle
 from mocap.skeleton import ROTATION, TRANSLATION, Dof, Skeleton
 
-__all__ = ["read", "parse", "write", "to_text", "ROOT_OFFSET_MODES", "BVH_CHANNELS"]
+__all__ = ["read", "parse", "write", "to_text", "ROOT_OFFSET_MODES", "BVH_CHANNELS", "ROTATION_LAYOUTS",
+           "LEAF_LAYOUTS"]
 
 ROOT_OFFSET_MODES = ("replace", "add")
+#: ``to_text(rotations=…)``: three channels on every rotating joint, or the skeleton's own DOFs.
+ROTATION_LAYOUTS = ("three", "native")
+#: ``to_text(leaves=…)``: DOF-less leaves as ``End Site`` (and tips on rotating leaves), or as joints.
+LEAF_LAYOUTS = ("end_site", "joint")
 
 #: The six channel names, as files spell them.
 BVH_CHANNELS = ("Xposition", "Yposition", "Zposition", "Xrotation", "Yrotation", "Zrotation")
@@ -434,11 +447,29 @@ def _native(axis: np.ndarray, tol: float = 1e-9) -> tuple[int, float] | None:
     return None
 
 
+def _leaf_tip(sk: Skeleton, A: np.ndarray, j: int) -> np.ndarray:
+    """Tip of rotating leaf ``j`` from its origin, world rest axes, metres ``(3,)``.
+
+    It continues the bone that ends at the joint for half its length (at least 2 cm): a length for
+    the importers that draw a bone from each joint to its child, which would otherwise make a stub.
+    """
+    k = j
+    while k >= 0:
+        p = sk.parents[k]
+        bone = (A[p] if p >= 0 else np.eye(3)) @ sk.offsets[k]
+        if np.linalg.norm(bone) > 1e-6:
+            length = max(0.5 * float(np.linalg.norm(bone)), 0.02)
+            return bone / np.linalg.norm(bone) * length
+        k = p
+    return np.array([0.0, 0.0, 0.1])
+
+
 def _bvh_name(name: str) -> str:
     return re.sub(r"[\s{}]+", "_", name) or "joint"
 
 
-def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precision: int = 6) -> str:
+def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precision: int = 6,
+            rotations: str = "three", leaves: str = "end_site") -> str:
     """The BVH text of ``motion`` (see the module docstring for how joints are written).
 
     Parameters
@@ -446,7 +477,19 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
     units : output length unit (default centimetres) or metres per unit
     up : ``"Y"`` (default) or ``"Z"``
     precision : decimals of OFFSETs and channel values (degrees, output units)
+    rotations : ``"three"`` (default): three rotation channels on every rotating joint, zeros on
+        the axes the skeleton does not turn about (what Blender and most importers require);
+        ``"native"``: exactly the skeleton's rotation DOFs (1 or 2 channels on hinges), for readers
+        that take any channel list (this project's)
+    leaves : ``"end_site"`` (default): joints without DOFs or children are written as ``End Site``
+        (their names are not kept: BVH End Sites have none) and rotating leaves get an ``End Site``
+        tip so that bone-based importers give them a length; ``"joint"``: such leaves stay
+        ``JOINT name … CHANNELS 0`` (names kept; Blender makes zero-length stub bones of them)
     """
+    if rotations not in ROTATION_LAYOUTS:
+        raise SpecificationError(f"rotations must be one of {', '.join(ROTATION_LAYOUTS)}, got {rotations!r}")
+    if leaves not in LEAF_LAYOUTS:
+        raise SpecificationError(f"leaves must be one of {', '.join(LEAF_LAYOUTS)}, got {leaves!r}")
     unit_name, s = resolve_units(units)
     _, C = resolve_up(up)
     Co = C.T  # internal (Z up) -> output axes
@@ -481,6 +524,7 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
         rot = [i for i in idx if sk.dof_is_rotation[i]]
         const_out = Co @ Ap @ sk.offsets[j]
         per_dof: dict[int, tuple[str, np.ndarray]] = {}
+        pads: list[tuple[str, np.ndarray]] = []
         pos_list: list[tuple[str, np.ndarray]] = []
         rot_list: list[tuple[str, np.ndarray]] = []
         native_t = native_r = True
@@ -510,6 +554,11 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
             if native_r:
                 for i, x in zip(rot, nat):
                     per_dof[i] = ("XYZ"[x[0]] + "rotation", np.rad2deg(x[1] * q[:, i]))
+                if rotations == "three":
+                    # zeros on the axes the joint does not turn about, after its own channels:
+                    # R(a1, q1)·R(a2, q2)·R(a3, 0) is the joint's rotation exactly
+                    taken = {x[0] for x in nat if x is not None}
+                    pads = [("XYZ"[k] + "rotation", np.zeros(F)) for k in range(3) if k not in taken]
             else:
                 M = np.broadcast_to(np.eye(3), (F, 3, 3)).copy()
                 for i in rot:
@@ -525,7 +574,7 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
             chans = [per_dof[i] for i in idx]
         else:
             chans = (pos_list or [per_dof[i] for i in tra]) + (rot_list or [per_dof[i] for i in rot])
-        return offset, chans
+        return offset, chans + pads
 
     fmt = f"{{:.{int(precision)}f}}"
 
@@ -542,8 +591,8 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
         if closing:
             out.append(f"{ind}}}")
             continue
-        is_end = (sk.joint_names[j] in end_sites and not children[j] and not sk.joint_dofs[j]
-                  and sk.parents[j] >= 0)
+        is_end = (not children[j] and not sk.joint_dofs[j] and sk.parents[j] >= 0
+                  and (leaves == "end_site" or sk.joint_names[j] in end_sites))
         offset, chans = joint_channels(j)
         if is_end:
             out.append(f"{ind}End Site")
@@ -555,6 +604,10 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
             out.append(f"{ind}\tCHANNELS {len(chans)}" + "".join(f" {c}" for c, _ in chans))
             columns.extend(v for _, v in chans)
         todo.append((j, depth, True))
+        if leaves == "end_site" and not children[j] and any(sk.dof_is_rotation[sk.dof_slice(j)]):
+            tip = _leaf_tip(sk, A, j) @ Co.T / s
+            out.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {' '.join(num(v) for v in tip)}",
+                        f"{ind}\t}}"])
         todo.extend((c, depth + 1, False) for c in reversed(children[j]))
     out.append("MOTION")
     out.append(f"Frames: {F}")
