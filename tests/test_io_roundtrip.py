@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocap.io import bvh, c3d, load, mot, save, trc, trajectories_from_motion
+from mocap.io import bvh, c3d, load, mot, save, trajectories_from_motion, trc
 from mocap.markers import Trajectories
 from mocap.motion import Motion
 from mocap.rigs import RIG_NAMES, load_rig

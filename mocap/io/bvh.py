@@ -83,8 +83,16 @@ from mocap.motion import Motion
 from mocap.rotations import AXIS_VECTORS, euler_from_matrix, matrix_from_axis_angle
 from mocap.skeleton import ROTATION, TRANSLATION, Dof, Skeleton
 
-__all__ = ["read", "parse", "write", "to_text", "ROOT_OFFSET_MODES", "BVH_CHANNELS", "ROTATION_LAYOUTS",
-           "LEAF_LAYOUTS"]
+__all__ = [
+    "BVH_CHANNELS",
+    "LEAF_LAYOUTS",
+    "ROOT_OFFSET_MODES",
+    "ROTATION_LAYOUTS",
+    "parse",
+    "read",
+    "to_text",
+    "write",
+]
 
 ROOT_OFFSET_MODES = ("replace", "add")
 #: ``to_text(rotations=…)``: three channels on every rotating joint, or the skeleton's own DOFs.
@@ -490,7 +498,7 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
         raise SpecificationError(f"rotations must be one of {', '.join(ROTATION_LAYOUTS)}, got {rotations!r}")
     if leaves not in LEAF_LAYOUTS:
         raise SpecificationError(f"leaves must be one of {', '.join(LEAF_LAYOUTS)}, got {leaves!r}")
-    unit_name, s = resolve_units(units)
+    _unit_name, s = resolve_units(units)
     _, C = resolve_up(up)
     Co = C.T  # internal (Z up) -> output axes
     sk = motion.skeleton
