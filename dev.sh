@@ -15,6 +15,42 @@ need_system_gl() {
   return 0
 }
 
+# Blender as a Python module (PyPI's bpy) in its own virtualenv: the tests import the project's BVH
+# and glTF files with Blender's own importers. Each bpy release is built for one Python version, so the
+# interpreter picks the release: 3.13 -> bpy 5.3.1, 3.11 -> bpy 5.0.1 (pyenv's interpreters included).
+BLENDER_VENV=${BLENDER_VENV:-.venv-blender}
+find_blender_python() {
+  local c
+  for c in python3.13 "$(pyenv root 2>/dev/null || echo /nonexistent)"/versions/3.13*/bin/python3.13 \
+           python3.11 "$(pyenv root 2>/dev/null || echo /nonexistent)"/versions/3.11*/bin/python3.11; do
+    if "$c" -c 'import sys, venv; assert sys.version_info[:2] in ((3, 13), (3, 11))' >/dev/null 2>&1; then
+      echo "$c"; return 0
+    fi
+  done
+  return 1
+}
+
+setup_blender() {
+  [ -f "$BLENDER_VENV/.installed-bpy" ] && return 0
+  local py spec
+  if ! py=$(find_blender_python); then
+    echo "[setup] note: no Python 3.13 or 3.11 for Blender's bpy; the Blender tests will be skipped" >&2
+    return 0
+  fi
+  case "$("$py" -c 'import sys; print(sys.version_info[1])')" in
+    13) spec="bpy==5.3.1" ;;
+    *) spec="bpy==5.0.1" ;;
+  esac
+  echo "[setup] installing Blender ($spec, ~430 MB download, 1.1 GB installed) into $BLENDER_VENV with $py"
+  rm -rf "$BLENDER_VENV"
+  if "$py" -m venv "$BLENDER_VENV" && timeout 900 "$BLENDER_VENV/bin/python" -m pip install -q "$spec" && \
+     "$BLENDER_VENV/bin/python" -c 'import bpy' >/dev/null 2>&1; then
+    echo "$spec" > "$BLENDER_VENV/.installed-bpy"
+  else
+    echo "[setup] note: could not install $spec; the Blender tests will be skipped" >&2
+  fi
+}
+
 setup() {
   if need_system_gl; then
     if command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
@@ -33,6 +69,7 @@ setup() {
     timeout 300 npm install --silent --prefix .cache/gltf-validator gltf-validator >/dev/null 2>&1 || \
       echo "[setup] note: could not install gltf-validator from npm; its test will be skipped" >&2
   fi
+  setup_blender
   local stamp="$VENV/.installed-$(sha256sum pyproject.toml | cut -c1-12)"
   if [ ! -f "$stamp" ]; then
     echo "[setup] creating $VENV and installing the project (pip install -e '.[dev]')"
