@@ -39,12 +39,21 @@ from mocap.interpolation import (
     channels_from_q,
     quaternion_multiply,
 )
+from mocap.io.gltf_curves import (
+    READER_TOLERANCE,
+    ReaderCurves,
+    reader_curves,
+    spline_slopes,
+)
 from mocap.motion import Motion
 from mocap.units import YUP_FROM_ZUP
 
-__all__ = ["GLTF_INTERPOLATION", "ROOT_NODE_NAME", "gltf_document", "node_layout", "save_gltf", "to_bytes", "write"]
+__all__ = ["CURVES", "GLTF_INTERPOLATION", "ROOT_NODE_NAME", "gltf_document", "node_layout", "save_gltf", "to_bytes",
+           "write"]
 
 ROOT_NODE_NAME = "Z_up_to_Y_up"
+#: ``curves=`` of :func:`gltf_document`: samplers every reader plays alike, or the keys as they are.
+CURVES = ("readers", "keys")
 #: glTF sampler interpolation of each :data:`mocap.interpolation.INTERPOLATIONS` mode.
 GLTF_INTERPOLATION = {"slerp": "LINEAR", "cubic": "CUBICSPLINE"}
 
@@ -203,10 +212,25 @@ def _bone_mesh(skeleton, nodes, globals_: np.ndarray):
     return P, Jn, Wt, np.array(idx, dtype=np.int64)
 
 
-def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | None = None):
-    """The glTF of ``obj``: ``(pygltflib.GLTF2, buffer bytes)``; the buffer is not attached yet."""
+def _check_curves(curves: str) -> None:
+    if curves not in CURVES:
+        raise SpecificationError(f"curves must be one of {', '.join(CURVES)}, got {curves!r}")
+
+
+def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | None = None, curves: str = "readers",
+                  reader_tolerance: float = READER_TOLERANCE):
+    """The glTF of ``obj``: ``(pygltflib.GLTF2, buffer bytes)``; the buffer is not attached yet.
+
+    ``curves="readers"`` (default) writes samplers that Blender and three.js both play within
+    ``reader_tolerance`` metres of the keys' reconstruction (:mod:`mocap.io.gltf_curves`: cubic keys as
+    the C² spline Blender's automatic handles make, with its slopes as the file's tangents, and keys
+    added where that spline or Blender's nlerp would stray); ``curves="keys"`` writes the keys and
+    their own tangents as they are (exact in readers that use the file's tangents, such as three.js;
+    Blender drops them).
+    """
     import pygltflib as g
 
+    _check_curves(curves)
     keys = _keyframes(obj)
     sk = keys.skeleton
     lay = channel_layout(sk)
@@ -243,9 +267,14 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
             time_acc[key] = blob.add((frames / keys.rate).astype(np.float32), kind="SCALAR", minmax=True)
         return time_acc[key]
 
+    written: list[np.ndarray] = []
+
     def add_sampler(node_index: int, path: str, frames: np.ndarray, values: np.ndarray,
                     t_in: np.ndarray | None, t_out: np.ndarray | None) -> None:
         kind = "VEC4" if path == "rotation" else "VEC3"
+        written.append(frames)
+        if cubic and t_in is None:  # the readers' spline: its slopes, in = out
+            t_in = t_out = spline_slopes(frames, values, keys.rate)
         if cubic:
             t_in = t_in.copy()
             t_out = t_out.copy()
@@ -259,11 +288,15 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
         channels.append(g.AnimationChannel(sampler=len(samplers) - 1,
                                            target=g.AnimationChannelTarget(node=node_index, path=path)))
 
+    rc = reader_curves(keys, tolerance=reader_tolerance) if curves == "readers" else None
     for n, nd in enumerate(nodes):
         j = nd["joint"]
+        c = nd["channel"]
+        if rc is not None:
+            _reader_samplers(n + 1, nd, rc, sk, lay, rest_quat, add_sampler)
+            continue
         frames = keys.joint_key_frames(j)
         rows = np.searchsorted(keys.frames, frames)
-        c = nd["channel"]
         if c is not None:
             pre = rest_quat[j] if nd["first"] else np.array([0.0, 0.0, 0.0, 1.0])
             vals = quaternion_multiply(pre, ch.rot[rows, c])
@@ -283,16 +316,20 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
                 t_out = tangents.out.trans[np.ix_(rows, tcols)] @ axes
             add_sampler(n + 1, "translation", frames, vals, t_in, t_out)
 
+    key_frames = np.unique(np.concatenate(written)) if written else keys.frames
     extras = {"units": "m", "up": "Y (the skeleton below the root node is Z up)", "source_up": "Z",
               "interpolation": keys.interpolation, "rate": keys.rate, "n_frames": keys.n_frames,
-              "n_keys": keys.n_keys}
+              "n_keys": keys.n_keys, "curves": curves, "written_key_frames": int(key_frames.size)}
+    if rc is not None:
+        extras["reader_tolerance_m"] = float(reader_tolerance)
+        extras["reader_max_error_m"] = float(rc.max_error)
     animations = []
     if samplers:
         animations.append(g.Animation(name=name or sk.name, samplers=samplers, channels=channels,
-                                      extras={"key_frames": [int(f) for f in keys.frames]}))
+                                      extras={"key_frames": [int(f) for f in key_frames]}))
 
     # --- skinned bone mesh ---------------------------------------------------------------------
-    meshes, skins = [], []
+    meshes, skins, materials = [], [], []
     scene_nodes = [0]
     if mesh and sk.n_joints > 1:
         G = _rest_globals(sk, nodes, root_R)
@@ -306,7 +343,9 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
             ibm = np.linalg.inv(G)  # (N, 4, 4), column-major in the file
             ibm_acc = blob.add(np.transpose(ibm, (0, 2, 1)), kind="MAT4")
             meshes.append(g.Mesh(name="bones", primitives=[g.Primitive(
-                attributes=g.Attributes(POSITION=pos_acc, JOINTS_0=jnt_acc, WEIGHTS_0=wgt_acc), indices=idx_acc)]))
+                attributes=g.Attributes(POSITION=pos_acc, JOINTS_0=jnt_acc, WEIGHTS_0=wgt_acc), indices=idx_acc,
+                material=0)]))
+            materials.append(_bone_material())
             skins.append(g.Skin(name=sk.name, inverseBindMatrices=ibm_acc, skeleton=0,
                                 joints=[n + 1 for n in range(len(nodes))]))
             gnodes.append(g.Node(name="bones", mesh=0, skin=0))
@@ -318,6 +357,7 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
         scenes=[g.Scene(name=name or sk.name, nodes=scene_nodes)],
         nodes=gnodes,
         meshes=meshes or None,
+        materials=materials or None,
         skins=skins or None,
         animations=animations or None,
         accessors=blob.accessors,
@@ -327,13 +367,39 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
     return doc, bytes(blob.data)
 
 
+def _bone_material():
+    """A plain light-grey dielectric: without a material glTF's default is fully metallic, which
+    renders as dark metal in three.js when the scene has no environment map."""
+    import pygltflib as g
+
+    return g.Material(name="bones", doubleSided=True, pbrMetallicRoughness=g.PbrMetallicRoughness(
+        baseColorFactor=[0.8, 0.8, 0.78, 1.0], metallicFactor=0.0, roughnessFactor=0.7))
+
+
+def _reader_samplers(node_index: int, nd: dict, rc: ReaderCurves, sk, lay, rest_quat: np.ndarray,
+                     add_sampler) -> None:
+    """The node's samplers from :func:`mocap.io.gltf_curves.reader_curves`: frames and reference values."""
+    j, c = nd["joint"], nd["channel"]
+    if c is not None:
+        frames = rc.rot_frames[c]
+        pre = rest_quat[j] if nd["first"] else np.array([0.0, 0.0, 0.0, 1.0])
+        vals = quaternion_multiply(pre, rc.reference.rot[frames, c])
+        add_sampler(node_index, "rotation", frames, _aligned(vals)[:, None] * vals, None, None)
+    tcols = np.flatnonzero(lay.trans_joint == j)
+    if nd["first"] and tcols.size:
+        frames = rc.trans_frames[j]
+        vals = sk.offsets[j] + rc.reference.trans[np.ix_(frames, tcols)] @ lay.trans_axis[tcols]
+        add_sampler(node_index, "translation", frames, vals, None, None)
+
+
 def _json_bytes(doc) -> bytes:
     return json.dumps(json.loads(doc.gltf_to_json()), separators=(",", ":")).encode("utf-8")
 
 
-def to_bytes(obj: Keyframes | Motion, *, binary: bool, mesh: bool = True, name: str | None = None) -> bytes:
+def to_bytes(obj: Keyframes | Motion, *, binary: bool, mesh: bool = True, name: str | None = None,
+             curves: str = "readers", reader_tolerance: float = READER_TOLERANCE) -> bytes:
     """The file contents: ``.glb`` when ``binary`` else ``.gltf`` with an embedded buffer."""
-    doc, data = gltf_document(obj, mesh=mesh, name=name)
+    doc, data = gltf_document(obj, mesh=mesh, name=name, curves=curves, reader_tolerance=reader_tolerance)
     if not binary:
         doc.buffers[0].uri = "data:application/octet-stream;base64," + base64.b64encode(data).decode("ascii")
         return json.dumps(json.loads(doc.gltf_to_json()), indent=1).encode("utf-8")
@@ -345,19 +411,27 @@ def to_bytes(obj: Keyframes | Motion, *, binary: bool, mesh: bool = True, name: 
             + struct.pack("<I", len(bin_)) + b"BIN\0" + bin_)
 
 
-def save_gltf(obj: Keyframes | Motion, path: str | Path, *, mesh: bool = True, name: str | None = None) -> None:
-    """Write ``obj`` as ``.gltf`` (embedded buffer) or ``.glb`` by the extension, atomically."""
+def save_gltf(obj: Keyframes | Motion, path: str | Path, *, mesh: bool = True, name: str | None = None,
+              curves: str = "readers", reader_tolerance: float = READER_TOLERANCE) -> None:
+    """Write ``obj`` as ``.gltf`` (embedded buffer) or ``.glb`` by the extension, atomically.
+
+    ``curves`` and ``reader_tolerance``: see :func:`gltf_document`.
+    """
     path = Path(path)
     ext = path.suffix.lower()
     if ext not in (".gltf", ".glb"):
         raise FormatError(path, "file name", f"glTF files end in .gltf or .glb, not {path.suffix or '(none)'!r}")
-    atomic_write_bytes(path, to_bytes(obj, binary=ext == ".glb", mesh=mesh, name=name))
+    atomic_write_bytes(path, to_bytes(obj, binary=ext == ".glb", mesh=mesh, name=name, curves=curves,
+                                      reader_tolerance=reader_tolerance))
+
+
+_OPTIONS = ("curves", "mesh", "name", "reader_tolerance")
 
 
 def write(obj: Keyframes | Motion, path: str | Path, **options) -> None:
-    """The :func:`mocap.io.save` entry point: :func:`save_gltf` with ``mesh`` and ``name`` options."""
-    unknown = set(options) - {"mesh", "name"}
+    """The :func:`mocap.io.save` entry point: :func:`save_gltf` with its keyword options."""
+    unknown = set(options) - set(_OPTIONS)
     if unknown:
-        raise SpecificationError(f"unknown glTF option(s) {', '.join(sorted(unknown))}; known: mesh, name")
+        raise SpecificationError(f"unknown glTF option(s) {', '.join(sorted(unknown))}; known: {', '.join(_OPTIONS)}")
     save_gltf(obj, path, **options)
 
