@@ -21,8 +21,8 @@ io = pytest.importorskip("mocap.io", reason="the file formats (mocap.io) are ano
 
 def q_from_written_bvh(motion, skeleton) -> np.ndarray:
     """Our DOF values recovered from a BVH written for ``skeleton`` (channels per joint in DOF order,
-    negated where an axis points the other way; the root's position channels hold its whole
-    translation, offset included)."""
+    negated where an axis points the other way, then zero channels up to three rotations; the root's
+    position channels hold its whole translation, offset included)."""
     loaded = motion.skeleton
     q = np.empty((motion.n_frames, skeleton.n_dofs))
     A = np.empty((skeleton.n_joints, 3, 3))
@@ -33,7 +33,8 @@ def q_from_written_bvh(motion, skeleton) -> np.ndarray:
         ours = range(skeleton.dof_slice(j).start, skeleton.dof_slice(j).stop)
         sl = loaded.dof_slice(loaded.joint_index(name))
         theirs = range(sl.start, sl.stop)
-        assert len(ours) == len(theirs), name
+        # hinges are written with three rotation channels: their own first, then zeros
+        assert len(ours) <= len(theirs) and np.all(motion.q[:, sl.start + len(ours):sl.stop] == 0), name
         p = skeleton.parents[j]
         Ap = A[p] if p >= 0 else np.eye(3)
         for i, t in zip(ours, theirs):

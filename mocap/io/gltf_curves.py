@@ -20,7 +20,9 @@ keys lie on the slerp arc, so three.js still plays the reconstruction exactly.
 
 A rotation channel's deviation is its angle from the reconstruction times the longest chain from its
 joint to a measured point below it (its lever); a translation's is its distance. Keys whose tangents
-already are the spline's (a keyframe extractor that bounds its error with the spline) gain no keys.
+already are the spline's (a keyframe extractor that bounds its error with the spline) gain no keys;
+slerp keys whose ``meta[NLERP_CHECKED]`` is true (an extractor that bounded nlerp's error as well as
+slerp's) are written as they are.
 """
 
 from __future__ import annotations
@@ -40,10 +42,12 @@ from mocap.interpolation import (
 from mocap.kinematics import forward_kinematics
 from mocap.spline_tangents import hemisphere_signs, spline_derivatives
 
-__all__ = ["READER_TOLERANCE", "ReaderCurves", "play_channel", "reader_curves", "spline_slopes"]
+__all__ = ["NLERP_CHECKED", "READER_TOLERANCE", "ReaderCurves", "play_channel", "reader_curves", "spline_slopes"]
 
 #: Default distance (metres) the readers' curve may stray from the keys' reconstruction.
 READER_TOLERANCE = 1e-5
+#: ``Keyframes.meta`` key: the keys' error bound was checked with nlerp too (Blender's LINEAR).
+NLERP_CHECKED = "nlerp_checked"
 _MAX_HALVINGS = 12
 
 
@@ -162,6 +166,8 @@ def reader_curves(keys: Keyframes, *, tolerance: float = READER_TOLERANCE) -> Re
     trans_joints = sorted({int(j) for j in lay.trans_joint})
     rot_frames = [keys.joint_key_frames(int(lay.rot_joint[c])) for c in range(lay.n_rot)]
     trans_frames = {j: keys.joint_key_frames(j) for j in trans_joints}
+    if not cubic and keys.meta.get(NLERP_CHECKED):
+        return ReaderCurves(tuple(rot_frames), trans_frames, ref, 0.0)
     budget = tolerance
     err = np.inf
     for _ in range(_MAX_HALVINGS):
