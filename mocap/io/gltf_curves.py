@@ -1,6 +1,6 @@
 """Sampler keys that Blender and three.js play alike, within a tolerance of the keys' own curve.
 
-glTF readers do not all interpolate a sampler the same way (read in bpy 5.0–5.3 and three.js):
+glTF readers do not all interpolate a sampler the same way (Blender: its importer in bpy 5.3.1; three.js):
 
 * ``CUBICSPLINE``: three.js takes the file's tangents (a Hermite per component, quaternions
   normalised); Blender's importer drops them and Blender's automatic handles make the clamped C²
