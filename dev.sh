@@ -31,7 +31,6 @@ find_blender_python() {
 }
 
 setup_blender() {
-  [ -f "$BLENDER_VENV/.installed-bpy" ] && return 0
   local py spec
   if ! py=$(find_blender_python); then
     echo "[setup] note: no Python 3.13 or 3.11 for Blender's bpy; the Blender tests will be skipped" >&2
@@ -41,6 +40,7 @@ setup_blender() {
     13) spec="bpy==5.3.1" ;;
     *) spec="bpy==5.0.1" ;;
   esac
+  [ "$(cat "$BLENDER_VENV/.installed-bpy" 2>/dev/null)" = "$spec" ] && return 0
   echo "[setup] installing Blender ($spec, ~430 MB download, 1.1 GB installed) into $BLENDER_VENV with $py"
   rm -rf "$BLENDER_VENV"
   if "$py" -m venv "$BLENDER_VENV" && timeout 900 "$BLENDER_VENV/bin/python" -m pip install -q "$spec" && \

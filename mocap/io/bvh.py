@@ -612,7 +612,7 @@ def to_text(motion: Motion, *, units: str | float = "cm", up: str = "Y", precisi
             out.append(f"{ind}\tCHANNELS {len(chans)}" + "".join(f" {c}" for c, _ in chans))
             columns.extend(v for _, v in chans)
         todo.append((j, depth, True))
-        if leaves == "end_site" and not children[j] and any(sk.dof_is_rotation[sk.dof_slice(j)]):
+        if leaves == "end_site" and not children[j] and any(d.kind == "rotation" for d in sk.joint_dofs[j]):
             tip = _leaf_tip(sk, A, j) @ Co.T / s
             out.extend([f"{ind}\tEnd Site", f"{ind}\t{{", f"{ind}\t\tOFFSET {' '.join(num(v) for v in tip)}",
                         f"{ind}\t}}"])

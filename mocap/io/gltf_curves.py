@@ -133,7 +133,7 @@ def _levers(keys: Keyframes, world: np.ndarray) -> np.ndarray:
     reach = np.zeros(J)
     for j in range(J - 1, -1, -1):  # parents come before children
         kids = sk.children(j)
-        if not kids and sk.parents[j] >= 0 and any(sk.dof_is_rotation[sk.dof_slice(j)]):
+        if not kids and sk.parents[j] >= 0 and any(d.kind == "rotation" for d in sk.joint_dofs[j]):
             reach[j] = float(np.linalg.norm(sk.offsets[j]))  # the leaf tip: its bone continued
         for c in kids:
             bone = float(np.linalg.norm(pos[:, c] - pos[:, j], axis=-1).max())
@@ -146,7 +146,7 @@ def _points(keys: Keyframes, world: np.ndarray) -> np.ndarray:
     sk = keys.skeleton
     pts = [world[..., :3, 3]]
     for j in range(sk.n_joints):
-        if not sk.children(j) and sk.parents[j] >= 0 and any(sk.dof_is_rotation[sk.dof_slice(j)]):
+        if not sk.children(j) and sk.parents[j] >= 0 and any(d.kind == "rotation" for d in sk.joint_dofs[j]):
             tip = sk.rest_rotations[j].T @ sk.offsets[j]
             pts.append((world[:, j, :3, :3] @ tip + world[:, j, :3, 3])[:, None])
     return np.concatenate(pts, axis=1)
