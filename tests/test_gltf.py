@@ -315,3 +315,16 @@ def test_khronos_validator_finds_no_issue(tmp_path, interp, ext, per_joint):
     assert proc.returncode == 0, proc.stderr
     issues = json.loads(proc.stdout)
     assert issues["numErrors"] == 0 and issues["numWarnings"] == 0, issues["messages"]
+
+
+def test_the_bone_mesh_has_a_plain_material(tmp_path):
+    """Without a material glTF's default is fully metallic: dark metal in three.js without an environment."""
+    m, _ = make_motion("jump", duration=0.2)
+    out = tmp_path / "m.glb"
+    save_gltf(m, out)
+    doc, _ = read_gltf(out)
+    (mat,) = doc["materials"]
+    assert doc["meshes"][0]["primitives"][0]["material"] == 0
+    pbr = mat["pbrMetallicRoughness"]
+    assert pbr["metallicFactor"] == 0.0 and 0.5 <= pbr["roughnessFactor"] <= 1.0
+    assert min(pbr["baseColorFactor"][:3]) >= 0.5  # light: visible under ordinary lights
