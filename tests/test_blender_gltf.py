@@ -74,3 +74,19 @@ def test_cubic_keys_written_as_they_are_are_not_what_blender_plays(blender, walk
     err = float(np.linalg.norm(P - joint_positions(walk.skeleton, r.keys.reconstruct()), axis=-1).max())
     print(f"[blender {out['blender']}] fitted tangents as written: Blender {err * 1e3:.1f} mm from the keys' curve")
     assert err > TOLERANCE
+
+
+def test_spline_keys_play_in_blender_with_no_key_added(blender, walk, tmp_path):
+    """Keys whose tangents are the spline's (what an extractor bounding the spline would give) are written
+    as they are, and Blender plays exactly their reconstruction."""
+    from mocap.interpolation import Keyframes
+    from mocap.spline_tangents import spline_tangents
+
+    frames = np.unique(np.r_[np.arange(0, walk.n_frames, 6), walk.n_frames - 1])
+    keys = spline_tangents(Keyframes.from_motion(walk, frames))
+    path = tmp_path / "walk_spline.glb"
+    save_gltf(keys, path)
+    P, out = played_in_blender(blender, path, keys)
+    assert out["fcurves"]["max_keys_per_fcurve"] == frames.size
+    err = float(np.linalg.norm(P - joint_positions(walk.skeleton, keys.reconstruct()), axis=-1).max())
+    assert err <= 1e-5, err
