@@ -1,7 +1,8 @@
 """Cubic keys whose tangents are those of the C² spline through them: the curve Blender plays.
 
-Blender's glTF importer (``io_scene_gltf2``, read in bpy 5.3.1; 5.0.1 plays the same in the tests) keeps only the values of a
-``CUBICSPLINE`` sampler (``values[1::3]``: the file's tangents are dropped), makes Bézier keys with
+Blender's glTF importer (``io_scene_gltf2``, read in bpy 5.3.1; 5.0.1 plays the same in the tests)
+keeps only the values of a ``CUBICSPLINE`` sampler (``values[1::3]``: the file's tangents are
+dropped), makes Bézier keys with
 ``AUTO`` handles and lets Blender compute the handles. New F-curves smooth automatic handles with
 "continuous acceleration" (``auto_smoothing = 'CONT_ACCEL'``, the factory default): handles one third
 of the key interval long, so the time axis is linear and each span is a cubic of time, chosen so that
