@@ -27,6 +27,7 @@ slerp's) are written as they are.
 
 from __future__ import annotations
 
+import weakref
 from typing import NamedTuple
 
 import numpy as np
@@ -152,8 +153,21 @@ def _points(keys: Keyframes, world: np.ndarray) -> np.ndarray:
     return np.concatenate(pts, axis=1)
 
 
+_CACHE: weakref.WeakKeyDictionary[Keyframes, dict[float, ReaderCurves]] = weakref.WeakKeyDictionary()
+
+
 def reader_curves(keys: Keyframes, *, tolerance: float = READER_TOLERANCE) -> ReaderCurves:
-    """The frames each sampler needs so that Blender and three.js play ``keys`` within ``tolerance`` (m)."""
+    """The frames each sampler needs so that Blender and three.js play ``keys`` within ``tolerance`` (m).
+
+    Cached per (immutable) keys and tolerance: writing the same keys as ``.gltf`` and ``.glb`` refines once.
+    """
+    cached = _CACHE.setdefault(keys, {})
+    if float(tolerance) not in cached:
+        cached[float(tolerance)] = _reader_curves(keys, float(tolerance))
+    return cached[float(tolerance)]
+
+
+def _reader_curves(keys: Keyframes, tolerance: float) -> ReaderCurves:
     sk = keys.skeleton
     lay = channel_layout(sk)
     F = keys.n_frames
