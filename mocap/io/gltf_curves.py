@@ -148,7 +148,7 @@ def _points(keys: Keyframes, world: np.ndarray) -> np.ndarray:
     pts = [world[..., :3, 3]]
     for j in range(sk.n_joints):
         if not sk.children(j) and sk.parents[j] >= 0 and any(d.kind == "rotation" for d in sk.joint_dofs[j]):
-            tip = sk.rest_rotations[j].T @ sk.offsets[j]
+            tip = np.asarray(sk.rest_rotations)[j].T @ sk.offsets[j]
             pts.append((world[:, j, :3, :3] @ tip + world[:, j, :3, 3])[:, None])
     return np.concatenate(pts, axis=1)
 
