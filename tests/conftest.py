@@ -7,6 +7,8 @@
 - ``web_server(directory)``: serves a directory on 127.0.0.1 from a thread; returns the base URL.
 - ``shared_data``: ``../shared/data`` beside the repository (real corpora, OpenSim trials) for the slow
   tests that read it; skipped, saying so, where it is absent.
+- ``blender``: runs Blender's own importers (PyPI's ``bpy`` in ``.venv-blender``, made by ``./dev.sh
+  setup``) on a file and returns the joint positions it plays; skipped, saying why, without it.
 - ``gl_ctx`` / ``gl``: ONE headless OpenGL context for the session, checked for errors around each test
   (``gl``). Without EGL the GL tests skip, saying why — unless ``CI`` or ``RENDER_REQUIRE_GL`` is set,
   where a missing context fails.
@@ -16,6 +18,7 @@ from __future__ import annotations
 
 import functools
 import http.server
+import json
 import os
 import shutil
 import subprocess
@@ -141,3 +144,47 @@ def shared_data() -> Path:
     if path is None:
         pytest.skip("the shared data folder ../shared/data (next to the repository) is not on this machine")
     return path
+
+
+BLENDER_SCRIPT = Path(__file__).parent / "blender" / "dump_heads.py"
+
+
+def _blender_python() -> tuple[Path | None, str]:
+    """The Python of the Blender virtualenv (``./dev.sh setup`` makes it), or None and why not."""
+    venv = Path(os.environ.get("BLENDER_VENV", ROOT / ".venv-blender"))
+    py = venv / "bin" / "python"
+    if not py.exists():
+        return None, (f"Blender (PyPI's bpy) is not installed in {venv}: ./dev.sh setup installs it where a "
+                      "Python 3.13 or 3.11 exists and PyPI serves bpy")
+    proc = subprocess.run([str(py), "-c", "import bpy"], check=False, capture_output=True,
+                          text=True, timeout=120)
+    if proc.returncode:
+        return None, f"bpy does not import in {venv}: {proc.stderr.strip().splitlines()[-1:]}"
+    return py, ""
+
+
+class Blender:
+    """Runs ``tests/blender/dump_heads.py`` in the Blender virtualenv: Blender's importers, defaults."""
+
+    def __init__(self, python: Path):
+        self.python = python
+
+    def dump(self, path: Path, names, times=None, *, timeout: float = 600) -> dict:
+        """Joint world positions as Blender plays ``path`` (see the script); raises on an import error."""
+        req = path.with_suffix(path.suffix + ".request.json")
+        out = path.with_suffix(path.suffix + ".blender.json")
+        req.write_text(json.dumps({"file": str(path), "names": list(names),
+                                   "times": [float(t) for t in times] if times is not None else None}))
+        proc = subprocess.run([str(self.python), str(BLENDER_SCRIPT), str(req), str(out)],
+                              check=False, capture_output=True, text=True, timeout=timeout)
+        if proc.returncode:
+            raise RuntimeError(f"Blender failed on {path.name}:\n{proc.stderr[-3000:]}")
+        return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="session")
+def blender() -> Blender:
+    py, why = _blender_python()
+    if py is None:
+        pytest.skip(why)
+    return Blender(py)

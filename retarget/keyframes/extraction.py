@@ -68,9 +68,7 @@ from mocap.channels import (
     rate_tangents,
 )
 from mocap.errors import FormatError, SpecificationError
-from mocap.interpolation import (
-    check_interpolation,
-)
+from mocap.interpolation import check_interpolation
 from mocap.keyframes import Keyframes
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.motion import Motion
