@@ -33,6 +33,15 @@ setup() {
     timeout 300 npm install --silent --prefix .cache/gltf-validator gltf-validator >/dev/null 2>&1 || \
       echo "[setup] note: could not install gltf-validator from npm; its test will be skipped" >&2
   fi
+  if ! command -v chromium >/dev/null 2>&1 && command -v apt-get >/dev/null 2>&1 && [ "$(id -u)" = 0 ]; then
+    # the viewer's browser tests drive Debian's chromium through playwright (skipped with a reason without it)
+    apt-get update -qq && apt-get install -y -qq chromium >/dev/null || true
+  fi
+  if command -v npm >/dev/null 2>&1 && [ ! -f .cache/three/node_modules/three/build/three.module.js ]; then
+    # three.js for the viewer page (retarget view), served from this folder: no CDN, works offline
+    timeout 300 npm install --silent --prefix .cache/three three >/dev/null 2>&1 || \
+      echo "[setup] note: could not install three from npm; retarget view and its tests need it" >&2
+  fi
   local stamp="$VENV/.installed-$(sha256sum pyproject.toml | cut -c1-12)"
   if [ ! -f "$stamp" ]; then
     echo "[setup] creating $VENV and installing the project (pip install -e '.[dev]')"

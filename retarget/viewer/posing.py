@@ -25,7 +25,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from pathlib import Path
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -80,10 +80,12 @@ class JointModel:
         rows, cols = sparsity.get_triplet()
         self._rows, self._cols = np.asarray(rows, dtype=int), np.asarray(cols, dtype=int)
         self._buffer, self._evaluate = f.buffer()
+        # the buffers hold pointers into these arrays: they are only ever written in place
+        buffer: Any = self._buffer  # casadi's stubs do not know the one-argument memoryview form
         for i, a in enumerate((self._q, self._joint_offsets, self._point_offsets)):
-            self._buffer.set_arg(i, memoryview(a))
-        self._buffer.set_res(0, memoryview(self._x))
-        self._buffer.set_res(1, memoryview(self._values))
+            buffer.set_arg(i, memoryview(a))  # type: ignore[arg-type]
+        buffer.set_res(0, memoryview(self._x))  # type: ignore[arg-type]
+        buffer.set_res(1, memoryview(self._values))  # type: ignore[arg-type]
         self._f = f
 
     def __call__(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

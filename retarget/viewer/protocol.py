@@ -28,7 +28,7 @@ from typing import Any
 
 from mocap.errors import MocapError
 
-__all__ = ["MAX_MESSAGE_CHARS", "ProtocolError", "parse_message", "TYPES"]
+__all__ = ["MAX_MESSAGE_CHARS", "TYPES", "ProtocolError", "parse_message"]
 
 #: a drag is ~200 characters; 64 KiB leaves room for long pin lists and nothing more
 MAX_MESSAGE_CHARS = 65536

@@ -32,7 +32,7 @@ from mocap.rigs import RIG_NAMES, Rig, load_rig, rig_from_dict
 from render.colors import ResidualColors
 from retarget.viewer.upstream import detect_contacts
 
-__all__ = ["Actor", "Scene", "load_scene", "foot_joints"]
+__all__ = ["Actor", "Scene", "foot_joints", "load_scene"]
 
 MOTION_EXTS = (".bvh", ".gltf", ".glb")
 CAPTURE_EXTS = (".c3d", ".trc")
@@ -69,7 +69,7 @@ class Scene:
 
     actors: tuple[Actor, ...]
     files: tuple[Path, ...]
-    colors: ResidualColors = ResidualColors()
+    colors: ResidualColors = field(default_factory=ResidualColors)
 
 
 def foot_joints(motion: Motion) -> tuple[int, ...]:
@@ -112,6 +112,9 @@ def _with_rig(motion: Motion, rig: Rig) -> tuple[Motion, str]:
     sk = rig.skeleton
     try:
         offsets = np.array([motion.skeleton.offsets[motion.skeleton.joint_index(n)] for n in sk.joint_names])
+        # the roots keep the rig's offset: their position channels carry the translation (BVH REPLACE
+        # convention), so the root DOFs mean what they mean in the rig
+        offsets[sk.roots] = sk.offsets[sk.roots]
         edit = sk.with_offsets(offsets)
         q = q_for_skeleton(motion, edit)
     except MocapError as exc:
@@ -139,7 +142,11 @@ def _rig_for(motion: Motion, rigs: list[Rig]) -> Rig | None:
     return None
 
 
-def _report_arrays(report: dict, path: Path) -> tuple[np.ndarray | None, dict[str, float]]:
+#: a fit report's per-frame RMS (F,) metres or None, and per-marker RMS by name (metres)
+_Report = tuple[np.ndarray | None, dict[str, float]]
+
+
+def _report_arrays(report: dict, path: Path) -> _Report:
     """Per-frame RMS ``(F,)`` metres and per-marker RMS (metres by name) of a fit/calibration report."""
     per_frame = report.get("marker_rms_mm", report.get("per_frame_rms_mm"))
     if per_frame is None and isinstance(report.get("residuals"), dict):
@@ -163,7 +170,7 @@ def _nearest(values: np.ndarray, from_rate: float, to_rate: float, n: int) -> np
 
 
 def _motion_actor(path: Path, motion: Motion, rigs: list[Rig], capture: Trajectories | None,
-                  report: tuple[np.ndarray | None, dict[str, float]] | None, sources: list[Path]) -> Actor:
+                  report: _Report | None, sources: list[Path]) -> Actor:
     rig = _rig_for(motion, rigs)
     note = "no rig with these joints: the file's channels are unbounded"
     marker_set: MarkerSet | None = None
@@ -205,7 +212,7 @@ def load_scene(paths: list[str | Path], *, rig: str | None = None) -> Scene:
         raise FormatError(None, None, "no files to show")
     motions: list[tuple[Path, Motion]] = []
     captures: list[tuple[Path, Trajectories]] = []
-    reports: list[tuple[Path, tuple]] = []
+    reports: list[tuple[Path, _Report]] = []
     rigs: list[Rig] = [load_rig(rig)] if rig else []
     for path in files:
         ext = path.suffix.lower()
@@ -234,15 +241,16 @@ def load_scene(paths: list[str | Path], *, rig: str | None = None) -> Scene:
         sources = [path] + ([cap[0]] if cap else []) + ([rep[0]] if rep else [])
         actors.append(_motion_actor(path, motion, rigs, cap[1] if cap else None, rep[1] if rep else None,
                                     sources))
-    for path, cap in captures[1 if motions else 0:]:
-        rep = reports[0][1] if reports and not motions else None
+    for path, capture in captures[1 if motions else 0:]:
+        report = reports[0][1] if reports and not motions else None
         residuals = None
-        if rep is not None:
-            residuals = np.broadcast_to(np.array([rep[1].get(n, np.nan) for n in cap.names]),
-                                        cap.positions.shape[:2]).copy()
-        actors.append(Actor(path.stem, cap.rate, cap.n_frames, markers=cap.positions, marker_names=cap.names,
-                            residuals=residuals, rms=rep[0] if rep else None, note="markers only",
-                            sources=(path,)))
+        if report is not None:
+            residuals = np.broadcast_to(np.array([report[1].get(n, np.nan) for n in capture.names]),
+                                        capture.positions.shape[:2]).copy()
+        actors.append(Actor(path.stem, capture.rate, capture.n_frames, markers=capture.positions,
+                            marker_names=capture.names, residuals=residuals,
+                            rms=report[0] if report else None,
+                            note="markers only", sources=(path,)))
     if not actors:
         raise FormatError(files[0], None, "nothing to show: give a motion (.bvh, .gltf, .glb) or a capture "
                                           "(.c3d, .trc)")

@@ -29,7 +29,7 @@ from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
-from typing import Any
+from typing import Any, Self
 
 import numpy as np
 from aiohttp import WSMsgType, web
@@ -130,7 +130,7 @@ class ViewerServer:
         """Open tabs (WebSocket sessions)."""
         return len(self._sessions)
 
-    def start(self) -> "ViewerServer":
+    def start(self) -> Self:
         """Bind and serve in a background thread; returns when the port is open."""
         self._thread = threading.Thread(target=self._run, name="viewer-server", daemon=True)
         self._thread.start()
@@ -151,7 +151,7 @@ class ViewerServer:
         """Block until :meth:`stop` (or ``timeout`` seconds); True if stopped."""
         return self._stopped.wait(timeout)
 
-    def __enter__(self) -> "ViewerServer":
+    def __enter__(self) -> Self:
         return self.start()
 
     def __exit__(self, *exc: object) -> None:
@@ -161,7 +161,7 @@ class ViewerServer:
         self._loop = asyncio.new_event_loop()
         try:
             self._loop.run_until_complete(self._startup())
-        except BaseException as exc:  # the port is taken, the address cannot be bound
+        except OSError as exc:  # the port is taken, the address cannot be bound
             self._error = exc
             self._ready.set()
             return
@@ -182,8 +182,8 @@ class ViewerServer:
         await self._runner.setup()
         site = web.TCPSite(self._runner, self.host, self.port)
         await site.start()
-        sockets = site._server.sockets if site._server is not None else []  # type: ignore[union-attr]
-        self.port = int(sockets[0].getsockname()[1])
+        server: Any = site._server  # the bound asyncio.Server: it knows the port 0 became
+        self.port = int(server.sockets[0].getsockname()[1])
 
     async def _shutdown(self) -> None:
         if self._runner is not None:

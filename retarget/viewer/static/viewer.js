@@ -12,7 +12,7 @@ const state = {
   data: null, frame: 0, time: 0, playing: false, layout: 'side', actors: [], active: 0,
   ws: null, drag: null, inflight: null, queue: [], nextId: 1,
   latencies: [], lastPose: {}, lastTarget: null, lastSaved: null, errors: [], keys: {}, highlight: null,
-  dirty: true,
+  dirty: true, received: 0,
 };
 
 const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
@@ -221,7 +221,7 @@ function setFrame(k) {
       send({ type: 'frame', actor: actor.index, frame: actorFrame(actor) });
     }
   });
-  state.dirty = true;
+  draw();
 }
 
 // --- WebSocket ------------------------------------------------------------------------------
@@ -270,6 +270,7 @@ function onMessage(msg) {
     $('status').textContent = `error: ${msg.message}`;
   }
   state.lastMessage = msg;
+  state.received += 1;
 }
 
 // one drag request in flight at a time; mouse moves meanwhile merge into the next one (a begin is
