@@ -15,7 +15,7 @@ import pytest
 from scipy.optimize import least_squares
 
 from mocap.io import load
-from mocap.kinematics import joint_positions
+from mocap.kinematics import joint_positions, point_jacobian
 from retarget.viewer import serve
 
 pytestmark = pytest.mark.slow
@@ -199,7 +199,12 @@ def test_unreachable_target_ends_at_the_closest_point_and_stays(page, viewer_wal
         qq[dofs] = z
         return joint_positions(sk, qq)[hand] - target
 
-    best = least_squares(residual, q0[dofs], bounds=(sk.lower[dofs], sk.upper[dofs]))
+    def jacobian(z: np.ndarray) -> np.ndarray:
+        qq = q0.copy()
+        qq[dofs] = z
+        return point_jacobian(sk, qq[None], np.array([hand]), np.zeros((1, 3)))[1][0, 0][:, dofs]
+
+    best = least_squares(residual, q0[dofs], jac=jacobian, bounds=(sk.lower[dofs], sk.upper[dofs]))
     assert reached <= np.linalg.norm(best.fun) + 1e-3
     # stable: asking again for the same target changes nothing
     for phase in ("begin", "end"):

@@ -163,6 +163,9 @@ class ViewerServer:
             self._loop.run_until_complete(self._startup())
         except OSError as exc:  # the port is taken, the address cannot be bound
             self._error = exc
+            if self._runner is not None:
+                self._loop.run_until_complete(self._runner.cleanup())
+            self._loop.close()
             self._ready.set()
             return
         self._ready.set()
