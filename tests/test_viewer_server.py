@@ -165,3 +165,47 @@ def test_an_oversized_frame_closes_only_that_connection(server):
 def test_port_in_use_is_a_clear_error(server, viewer_walk):
     with pytest.raises(ViewerError, match="cannot serve"):
         serve([viewer_walk["bvh"]], port=server.port, open_browser=False)
+
+
+def test_notebook_iframe_of_an_in_memory_fit(viewer_walk, tmp_path):
+    pytest.importorskip("IPython", reason="IPython comes with the dev extra (ipykernel)")
+    from retarget.viewer import show, stop_all
+
+    frame = show([viewer_walk["motion"]], height=400, out_dir=tmp_path)
+    try:
+        html = frame._repr_html_()
+        assert frame.src in html and 'height="400"' in html
+        assert frame.src.startswith("http://127.0.0.1:") and frame.server.token in frame.src
+        assert run(_status(frame.src))[0] == 200
+        scene = json.loads(run(_status(frame.src + "scene.json"))[1])
+        assert scene["actors"][0]["name"] == "motion1" and scene["actors"][0]["editable"]
+        assert run(_status(frame.src + "files/0"))[0] == 404  # nothing on disk was given
+    finally:
+        assert stop_all() == 1
+
+
+def test_cli_prints_the_url_serves_and_stops_on_ctrl_c(viewer_walk):
+    import signal
+    import subprocess
+    import sys
+
+    script = ("import argparse, sys\n"
+              "from retarget.viewer import cli\n"
+              "p = argparse.ArgumentParser(); cli.add_arguments(p)\n"
+              "sys.exit(cli.run(p.parse_args(sys.argv[1:])))\n")
+    proc = subprocess.Popen([sys.executable, "-c", script, str(viewer_walk["bvh"]), "--no-browser"],
+                            stdout=subprocess.PIPE, text=True)
+    try:
+        url = None
+        for line in proc.stdout:
+            if line.startswith("viewer at "):
+                url = line.split()[2]
+                break
+        assert url is not None and url.startswith("http://127.0.0.1:")
+        assert run(_status(url))[0] == 200
+        assert run(_status(url.rsplit("/", 2)[0] + "/"))[0] == 403
+    finally:
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(30)
+        proc.stdout.close()
+    assert code == 0

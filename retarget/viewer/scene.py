@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -205,16 +206,29 @@ def _motion_actor(path: Path, motion: Motion, rigs: list[Rig], capture: Trajecto
                  tuple(sources))
 
 
-def load_scene(paths: list[str | Path], *, rig: str | None = None) -> Scene:
-    """Read the files into actors (module docstring). Raises :class:`FormatError` for a bad file."""
-    files = tuple(Path(p).resolve() for p in paths)
-    if not files:
+def load_scene(items: Sequence[str | Path | Motion | Trajectories], *, rig: str | None = None) -> Scene:
+    """Read files (or take in-memory motions and captures) into actors, as the module docstring says.
+
+    ``items``: paths of motions, captures, fit reports and rigs, or :class:`Motion` /
+    :class:`Trajectories` objects (a fit just made in a notebook; named ``motion1``, ``capture2``, …).
+    Raises :class:`FormatError` for a bad file.
+    """
+    if not items:
         raise FormatError(None, None, "no files to show")
     motions: list[tuple[Path, Motion]] = []
     captures: list[tuple[Path, Trajectories]] = []
     reports: list[tuple[Path, _Report]] = []
     rigs: list[Rig] = [load_rig(rig)] if rig else []
-    for path in files:
+    files: list[Path] = []
+    for i, item in enumerate(items, 1):
+        if isinstance(item, Motion):
+            motions.append((Path(f"motion{i}"), item))
+            continue
+        if isinstance(item, Trajectories):
+            captures.append((Path(f"capture{i}"), item))
+            continue
+        path = Path(item).resolve()
+        files.append(path)
         ext = path.suffix.lower()
         if ext == ".json":
             data = _read_json(path)
@@ -238,7 +252,7 @@ def load_scene(paths: list[str | Path], *, rig: str | None = None) -> Scene:
     for i, (path, motion) in enumerate(motions):
         cap = captures[0] if i == 0 and captures else None
         rep = reports[0] if i == 0 and reports else None
-        sources = [path] + ([cap[0]] if cap else []) + ([rep[0]] if rep else [])
+        sources = [p for p in [path] + ([cap[0]] if cap else []) + ([rep[0]] if rep else []) if p in files]
         actors.append(_motion_actor(path, motion, rigs, cap[1] if cap else None, rep[1] if rep else None,
                                     sources))
     for path, capture in captures[1 if motions else 0:]:
@@ -250,11 +264,11 @@ def load_scene(paths: list[str | Path], *, rig: str | None = None) -> Scene:
         actors.append(Actor(path.stem, capture.rate, capture.n_frames, markers=capture.positions,
                             marker_names=capture.names, residuals=residuals,
                             rms=report[0] if report else None,
-                            note="markers only", sources=(path,)))
+                            note="markers only", sources=(path,) if path in files else ()))
     if not actors:
-        raise FormatError(files[0], None, "nothing to show: give a motion (.bvh, .gltf, .glb) or a capture "
+        raise FormatError(files[0] if files else None, None, "nothing to show: give a motion (.bvh, .gltf, .glb) or a capture "
                                           "(.c3d, .trc)")
-    return Scene(tuple(actors), files)
+    return Scene(tuple(actors), tuple(files))
 
 
 def _flat(a: np.ndarray, digits: int) -> list:

@@ -10,7 +10,8 @@ Each WebSocket is a session with its own editable copies of the motions; closing
 A message that is malformed or too long is answered with an error and changes nothing.
 
 The server runs its event loop in a background thread (so that a notebook, whose own loop is busy,
-can hold one), and the solves in a small thread pool.
+can hold one). Drag solves (a few milliseconds) run on that loop; keys, undo and saves in a small
+thread pool.
 """
 
 from __future__ import annotations
@@ -35,6 +36,8 @@ import numpy as np
 from aiohttp import WSMsgType, web
 
 from mocap.errors import MocapError, SpecificationError
+from mocap.markers import Trajectories
+from mocap.motion import Motion
 from retarget.viewer.posing import PoseEditor
 from retarget.viewer.protocol import MAX_MESSAGE_CHARS, ProtocolError, parse_message
 from retarget.viewer.scene import Scene, actor_json, load_scene, scene_json
@@ -273,8 +276,11 @@ class ViewerServer:
         try:
             req = parse_message(data)
             request_id = req.get("id")
-            loop = asyncio.get_running_loop()
-            reply = await loop.run_in_executor(self._pool, self._handle, session, req)
+            if req["type"] in ("drag", "ping", "frame"):
+                # milliseconds of work: a hop to another thread would cost more than it saves
+                reply = self._handle(session, req)
+            else:  # keys, undo and saving touch whole motions and files
+                reply = await asyncio.get_running_loop().run_in_executor(self._pool, self._handle, session, req)
         except (MocapError, ValueError) as exc:
             reply = {"type": "error", "message": str(exc)[:500]}
         except Exception as exc:  # a bug must cost one message, never the server
@@ -344,9 +350,9 @@ class ViewerServer:
                 "keys": editor.keys}
 
 
-def serve(paths: Sequence[str | Path], *, port: int = 0, open_browser: bool = True, host: str = "127.0.0.1",
+def serve(paths: Sequence[str | Path | Motion | Trajectories], *, port: int = 0, open_browser: bool = True, host: str = "127.0.0.1",
           rig: str | None = None, out_dir: str | Path | None = None) -> ViewerServer:
-    """Read ``paths`` (motions, captures, fit reports, rigs), start a :class:`ViewerServer`, open a browser tab.
+    """Read ``paths`` (files, or in-memory Motion / Trajectories), start a :class:`ViewerServer`, open a tab.
 
     Returns the running server; ``server.url`` has the token, ``server.stop()`` ends it.
     """

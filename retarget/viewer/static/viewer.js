@@ -240,6 +240,7 @@ function connect() {
 
 function onMessage(msg) {
   if (msg.type === 'pose') {
+    const received = performance.now();
     const actor = state.actors[msg.actor];
     actor.working = { frame: msg.frame, positions: msg.positions };
     state.lastPose[msg.actor] = msg;
@@ -249,7 +250,8 @@ function onMessage(msg) {
     if (sent && sent.id === msg.id) {
       const drawn = performance.now();
       requestAnimationFrame(() => {
-        state.latencies.push({ id: msg.id, event: sent.eventTime, drawn, presented: performance.now(), solve_ms: msg.solve_ms });
+        state.latencies.push({ id: msg.id, event: sent.eventTime, received, drawn, presented: performance.now(),
+          solve_ms: msg.solve_ms, distance_mm: msg.distance_mm, pin_error_mm: msg.pin_error_mm, violations: msg.violations });
       });
     }
     flush();
