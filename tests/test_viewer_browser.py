@@ -226,3 +226,34 @@ def test_closing_the_tab_releases_its_session(viewer_browser, server):
     while server.session_count > before and time.monotonic() < deadline:
         time.sleep(0.05)
     assert server.session_count == before
+
+
+def test_two_files_side_by_side_and_overlaid(viewer_browser, viewer_walk):
+    from mocap.io import save
+
+    glb = viewer_walk["folder"] / "walk_copy.glb"
+    save(viewer_walk["motion"], glb)
+    srv = serve([viewer_walk["bvh"], glb], open_browser=False)
+    try:
+        pg = viewer_browser.new_page(viewport=VIEWPORT, device_scale_factor=1)
+        pg.goto(srv.url)
+        pg.wait_for_function("window.viewer && window.viewer.ready", timeout=30000)
+        sk = viewer_walk["rig"].skeleton
+        k = 40
+        set_frame(pg, k)
+        truth = joint_positions(sk, viewer_walk["motion"].q[k])
+        second = srv.scene.actors[1].motion.skeleton  # the glTF's own joints (more nodes than the rig)
+        hand = second.joint_index("wrist_r")
+        pg.evaluate(f"window.viewer.highlight(1, {hand})")
+        offset = np.array(pg.evaluate("window.viewer.offset(1)"))
+        assert offset[1] < -0.5 and offset[0] == offset[2] == 0  # a lane of its own
+        x = truth[sk.joint_index("wrist_r")]
+        errors = [np.linalg.norm(magenta_centroid(screenshot(pg)) - project(camera(pg), x + offset))]
+        pg.select_option("#layout", "overlay")
+        assert pg.evaluate("window.viewer.offset(1)") == [0, 0, 0]
+        pg.evaluate(f"window.viewer.highlight(1, {hand})")
+        errors.append(np.linalg.norm(magenta_centroid(screenshot(pg)) - project(camera(pg), x)))
+        assert max(errors) <= 2.0, errors
+        pg.close()
+    finally:
+        srv.stop()
