@@ -98,7 +98,7 @@ def main(argv: list[str] | None = None) -> int:
                     a = 2 * np.pi * (i + 1) / args.events
                     goal = x0 + 0.12 * (np.sin(a) * right + (1 - np.cos(a)) * up)
                     page.mouse.move(*_project(cam, goal))
-                    page.wait_for_function(f"window.viewer.state.latencies.length >= {i + 1}", polling=1)
+                    page.evaluate(f"window.viewer.latencies({i + 1})")  # a promise: no polling in the page
                 wall = time.perf_counter() - t0
                 lat = page.evaluate("window.viewer.state.latencies")
                 page.mouse.up()

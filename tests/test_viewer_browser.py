@@ -215,17 +215,23 @@ def test_unreachable_target_ends_at_the_closest_point_and_stays(page, viewer_wal
         assert np.abs(np.array(reply["q"]) - q).max() <= 1e-6
 
 
-def test_closing_the_tab_releases_its_session(viewer_browser, server):
-    before = server.session_count
-    pg = viewer_browser.new_page(viewport=VIEWPORT)
-    pg.goto(server.url)
-    pg.wait_for_function("window.viewer && window.viewer.ready", timeout=30000)
-    assert server.session_count == before + 1
-    pg.close()
-    deadline = time.monotonic() + 10
-    while server.session_count > before and time.monotonic() < deadline:
+def wait_sessions(server, n: int, timeout: float = 10.0) -> int:
+    deadline = time.monotonic() + timeout
+    while server.session_count != n and time.monotonic() < deadline:
         time.sleep(0.05)
-    assert server.session_count == before
+    return server.session_count
+
+
+def test_closing_the_tab_releases_its_session(viewer_browser, server):
+    assert wait_sessions(server, 0) == 0  # the other tests' tabs are gone
+    pg = viewer_browser.new_page(viewport=VIEWPORT)
+    try:
+        pg.goto(server.url)
+        pg.wait_for_function("window.viewer && window.viewer.ready", timeout=30000)
+        assert server.session_count == 1
+    finally:
+        pg.close()
+    assert wait_sessions(server, 0) == 0
 
 
 def test_two_files_side_by_side_and_overlaid(viewer_browser, viewer_walk):

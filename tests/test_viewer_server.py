@@ -209,3 +209,22 @@ def test_cli_prints_the_url_serves_and_stops_on_ctrl_c(viewer_walk):
         code = proc.wait(30)
         proc.stdout.close()
     assert code == 0
+
+
+def test_stop_closes_open_tabs_promptly(viewer_walk):
+    import time
+
+    srv = serve([viewer_walk["bvh"]], open_browser=False)
+
+    async def go() -> tuple[float, object]:
+        async with aiohttp.ClientSession() as s, s.ws_connect(srv.url.replace("http", "ws") + "ws") as ws:
+            await ws.send_str('{"type": "ping"}')
+            await ws.receive_json(timeout=30)
+            t0 = time.monotonic()
+            await asyncio.get_running_loop().run_in_executor(None, srv.stop)
+            msg = await ws.receive(timeout=10)
+            return time.monotonic() - t0, msg.type
+
+    seconds, kind = run(go())
+    assert seconds < 10 and kind in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED)
+    assert srv.wait(0) and srv.session_count == 0

@@ -80,6 +80,7 @@ class _Session:
     """One tab: an editor per actor, made on the first edit."""
 
     scene: Scene
+    ws: web.WebSocketResponse
     editors: dict[int, PoseEditor] = field(default_factory=dict)
 
     def editor(self, actor: int) -> PoseEditor:
@@ -192,6 +193,8 @@ class ViewerServer:
         self.port = int(server.sockets[0].getsockname()[1])
 
     async def _shutdown(self) -> None:
+        for session in list(self._sessions):  # open tabs would hold the cleanup for its whole timeout
+            await session.ws.close(code=1001, message=b"viewer stopped")
         if self._runner is not None:
             await self._runner.cleanup()
         assert self._loop is not None
@@ -259,7 +262,7 @@ class ViewerServer:
         # aiohttp closes the socket above its own limit; below it our parser answers with an error
         ws = web.WebSocketResponse(max_msg_size=16 * MAX_MESSAGE_CHARS, heartbeat=30.0)
         await ws.prepare(request)
-        session = _Session(self.scene)
+        session = _Session(self.scene, ws)
         self._sessions.add(session)
         try:
             async for msg in ws:

@@ -12,7 +12,7 @@ const state = {
   data: null, frame: 0, time: 0, playing: false, layout: 'side', actors: [], active: 0,
   ws: null, drag: null, inflight: null, queue: [], nextId: 1,
   latencies: [], lastPose: {}, lastTarget: null, lastSaved: null, errors: [], keys: {}, highlight: null,
-  dirty: true, received: 0,
+  dirty: true, received: 0, waiters: [],
 };
 
 const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
@@ -252,6 +252,7 @@ function onMessage(msg) {
       requestAnimationFrame(() => {
         state.latencies.push({ id: msg.id, event: sent.eventTime, received, drawn, presented: performance.now(),
           solve_ms: msg.solve_ms, distance_mm: msg.distance_mm, pin_error_mm: msg.pin_error_mm, violations: msg.violations });
+        state.waiters = state.waiters.filter(([n, resolve]) => (state.latencies.length >= n ? (resolve(), false) : true));
       });
     }
     flush();
@@ -435,6 +436,10 @@ window.viewer = {
       left: r.left, top: r.top, width: r.width, height: r.height };
   },
   send,
+  // resolves once n drag replies have been drawn (benchmarks wait on this instead of polling the page)
+  latencies: (n) => new Promise((resolve) => {
+    if (state.latencies.length >= n) resolve(); else state.waiters.push([n, resolve]);
+  }),
 };
 
 main().catch((err) => { $('status').textContent = `failed: ${err}`; window.viewer.error = String(err); });
