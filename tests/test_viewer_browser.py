@@ -172,6 +172,26 @@ def test_drag_right_hand_with_feet_pinned_then_key_save_undo(page, viewer_walk, 
     assert np.abs(shown - truth).max() <= 1e-5
 
 
+def test_shift_click_pins_another_joint(page, viewer_walk):
+    rig, motion = viewer_walk["rig"], viewer_walk["motion"]
+    sk = rig.skeleton
+    k = 15
+    set_frame(page, k)
+    truth = joint_positions(sk, motion.q[k])
+    hand, other = sk.joint_index("wrist_r"), sk.joint_index("head")
+    c = camera(page)
+    page.keyboard.down("Shift")
+    page.mouse.click(*project(c, truth[other]))
+    page.keyboard.up("Shift")
+    assert page.evaluate("[...window.viewer.state.actors[0].pins]") == [other]
+    drag(page, project(c, truth[hand]), project(c, in_view_plane(c, truth[hand], -0.1, 0.1)))
+    x = joint_positions(sk, np.array(last_pose(page)["q"]))
+    target = np.array(page.evaluate("window.viewer.state.lastTarget"))
+    assert np.linalg.norm(x[hand] - target) <= 1e-3
+    feet = [sk.joint_index(n) for n in ("ankle_l", "toe_l", "ankle_r", "toe_r")]
+    assert np.linalg.norm(x[[other, *feet]] - truth[[other, *feet]], axis=-1).max() <= 1e-4
+
+
 def test_unreachable_target_ends_at_the_closest_point_and_stays(page, viewer_walk):
     rig, motion = viewer_walk["rig"], viewer_walk["motion"]
     sk = rig.skeleton

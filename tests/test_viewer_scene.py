@@ -71,3 +71,9 @@ def test_bad_inputs_are_format_errors(tmp_path, viewer_walk):
         load_scene([viewer_walk["bvh"], tmp_path / "r.json"])
     with pytest.raises(FormatError, match="missing.bvh"):
         load_scene([tmp_path / "missing.bvh"])
+
+
+def test_viewer_exports_exist():
+    from retarget import viewer
+
+    assert viewer.__all__ and all(hasattr(viewer, n) for n in viewer.__all__)

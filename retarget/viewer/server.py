@@ -204,6 +204,8 @@ class ViewerServer:
     def _allowed_host(self, value: str | None) -> bool:
         if value is None:
             return False
+        if self.host not in ("127.0.0.1", "localhost", "::1"):
+            return True  # bound for other machines on purpose: they use their own names; the token still rules
         hosts = {f"127.0.0.1:{self.port}", f"localhost:{self.port}", f"[::1]:{self.port}", f"{self.host}:{self.port}"}
         return value.lower() in hosts
 

@@ -35,6 +35,7 @@ scene3.add(grid);
 const sphereGeo = new THREE.SphereGeometry(1, 16, 12);
 const boneGeo = new THREE.CylinderGeometry(1, 1, 1, 10);  // along +Y, unit length, centred
 const discGeo = new THREE.CircleGeometry(1, 24);
+const pinGeo = new THREE.BoxGeometry(0.045, 0.045, 0.045);
 const highlightMesh = new THREE.Mesh(new THREE.SphereGeometry(JOINT_RADIUS * 1.2, 20, 14),
   new THREE.MeshBasicMaterial({ color: 0xff00ff, depthTest: false }));
 highlightMesh.renderOrder = 999;
@@ -52,14 +53,16 @@ function buildActor(a, index) {
   const group = new THREE.Group();
   scene3.add(group);
   const col = SKELETON_COLORS[index % SKELETON_COLORS.length];
-  const actor = { data: a, group, index, offset: new THREE.Vector3(), working: null };
+  const actor = { data: a, group, index, offset: new THREE.Vector3(), working: null, pins: new Set() };
   const J = a.joints.length;
   if (J > 0) {
     actor.joints = new THREE.InstancedMesh(sphereGeo, new THREE.MeshStandardMaterial({ color: new THREE.Color(...col).multiplyScalar(1.2) }), J);
     actor.bones = a.parents.map((p, j) => [p, j]).filter(([p]) => p >= 0);
     actor.boneMesh = new THREE.InstancedMesh(boneGeo, new THREE.MeshStandardMaterial({ color: new THREE.Color(...col) }), Math.max(1, actor.bones.length));
     actor.joints.userData.actor = index;
-    group.add(actor.joints, actor.boneMesh);
+    actor.pinMesh = new THREE.InstancedMesh(pinGeo, new THREE.MeshBasicMaterial({ color: 0xe03030 }), J);
+    actor.pinMesh.count = 0;
+    group.add(actor.joints, actor.boneMesh, actor.pinMesh);
   }
   if (a.markers) {
     const M = a.markers.names.length;
@@ -107,6 +110,10 @@ function updateActor(actor) {
       m4.compose(v1.add(v2).multiplyScalar(0.5), q4, one);
       actor.boneMesh.setMatrixAt(i, m4);
     });
+    const pinned = actor.data.editable ? pinsFor(actor, -1) : [];
+    pinned.forEach((j, i) => actor.pinMesh.setMatrixAt(i, m4.makeTranslation(P[3 * j], P[3 * j + 1], P[3 * j + 2])));
+    actor.pinMesh.count = pinned.length;
+    actor.pinMesh.instanceMatrix.needsUpdate = true;
     actor.joints.instanceMatrix.needsUpdate = true;
     actor.boneMesh.instanceMatrix.needsUpdate = true;
     actor.joints.computeBoundingSphere();
@@ -316,14 +323,24 @@ function pickJoint(ev) {
   return { actor: hit.object.userData.actor, joint: hit.instanceId };
 }
 
+// pinned while dragging: the feet (if "pin feet" is on) and the joints shift-clicked (a toggle)
 function pinsFor(actor, joint) {
-  return $('pinFeet').checked ? actor.data.feet.filter((j) => j !== joint) : [];
+  const pins = new Set($('pinFeet').checked ? actor.data.feet : []);
+  actor.pins.forEach((j) => pins.add(j));
+  pins.delete(joint);
+  return [...pins].sort((a, b) => a - b);
 }
 
 renderer.domElement.addEventListener('pointerdown', (ev) => {
   if (ev.button !== 0) return;
   const pick = pickJoint(ev);
   if (!pick) return;
+  if (ev.shiftKey) {
+    const pins = state.actors[pick.actor].pins;
+    if (pins.has(pick.joint)) pins.delete(pick.joint); else pins.add(pick.joint);
+    state.dirty = true;
+    return;
+  }
   const t = performance.now();
   controls.enabled = false;
   const actor = state.actors[pick.actor], P = shownPositions(actor);
@@ -373,6 +390,7 @@ function bindControls() {
   $('next').onclick = () => setFrame(state.frame + 1);
   $('timeline').addEventListener('input', (ev) => setFrame(Number(ev.target.value)));
   $('layout').onchange = (ev) => { state.layout = ev.target.value; layout(); };
+  $('pinFeet').onchange = () => { state.dirty = true; };
   $('key').onclick = () => { const a = state.actors[state.active]; send({ type: 'key', actor: a.index, frame: actorFrame(a), blend: Number($('blend').value) || 0 }); };
   $('undo').onclick = () => send({ type: 'undo', actor: state.active });
   $('save').onclick = () => send({ type: 'save', actor: state.active, format: $('format').value });
