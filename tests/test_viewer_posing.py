@@ -46,7 +46,7 @@ def test_drag_reaches_a_reachable_target_with_feet_pinned(human):
     q = q0
     for t in np.linspace(0, 1, 21)[1:]:  # as the mouse would: small steps, each from the last pose
         q = solve_drag(model, q, hand, x0[hand] + t * (target - x0[hand]), pins=feet, pin_goals=x0[feet]).q
-    r = solve_drag(model, q, hand, target, pins=feet, pin_goals=x0[feet], max_iterations=400)
+    r = solve_drag(model, q, hand, target, pins=feet, pin_goals=x0[feet], max_iterations=400, tolerance=1e-10)
     x = joint_positions(sk, r.q)
     assert np.linalg.norm(x[hand] - target) < 1e-6
     assert np.linalg.norm(x[feet] - x0[feet], axis=-1).max() < 1e-7

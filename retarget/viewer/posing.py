@@ -48,12 +48,14 @@ class DragResult(NamedTuple):
     distance : metres from the dragged joint to its target
     pin_error : metres, the largest distance of a pin from its place (0 without pins)
     iterations : accepted and rejected steps of both stages
+    positions : (J, 3) metres, the joint origins of ``q``
     """
 
     q: np.ndarray
     distance: float
     pin_error: float
     iterations: int
+    positions: np.ndarray
 
 
 class JointModel:
@@ -113,8 +115,10 @@ def movable_dofs(skeleton: Skeleton, joints: Sequence[int], *, move_root: bool) 
 
 def _bounded_dls(model: JointModel, q: np.ndarray, points: np.ndarray, goals: np.ndarray, weights: np.ndarray,
                  movable: np.ndarray, *, damping: float, max_step: float | None, max_iterations: int,
-                 tolerance: float, reached: float = 1e-7) -> tuple[np.ndarray, int]:
-    """Monotone damped least squares for joint origins ``points (P,)`` to ``goals (P, 3)``; (q, steps).
+                 tolerance: float, reached: float = 1e-7) -> tuple[np.ndarray, np.ndarray, int]:
+    """Monotone damped least squares for joint origins ``points (P,)`` to ``goals (P, 3)``.
+
+    Returns the pose, its joint origins ``(J, 3)`` and the number of steps tried.
 
     Stops when no DOF moves more than ``tolerance``, when every point is within ``reached`` metres
     of its goal, or when no step lowers the error.
@@ -149,7 +153,7 @@ def _bounded_dls(model: JointModel, q: np.ndarray, points: np.ndarray, goals: np
         e_new, cost_new = error(x_new)
         if cost_new < cost:
             change = float(np.abs(q_new - q).max())
-            q, jac, e, cost = q_new, jac_new, e_new, cost_new
+            q, x, jac, e, cost = q_new, x_new, jac_new, e_new, cost_new
             lam = max(damping, lam * 0.5)
             if change <= tolerance or float(np.abs(e / sw).max()) <= reached:
                 break
@@ -157,12 +161,13 @@ def _bounded_dls(model: JointModel, q: np.ndarray, points: np.ndarray, goals: np
             lam *= 4.0  # the linearisation overshot: shorter, more damped steps
             if lam > 1e3:  # no step lowers the error: a stationary point within the bounds
                 break
-    return q, steps
+    return q, x, steps
 
 
 def solve_drag(model: JointModel, q: np.ndarray, joint: int, target: np.ndarray, *,
                pins: Sequence[int] = (), pin_goals: np.ndarray | None = None, damping: float = 0.05,
-               max_step: float = 0.05, max_iterations: int = 60, pin_weight: float = 1e4) -> DragResult:
+               max_step: float = 0.05, max_iterations: int = 60, pin_weight: float = 1e4,
+               movable: np.ndarray | None = None, tolerance: float = 1e-7) -> DragResult:
     """Move joint ``joint``'s origin towards ``target``, the ``pins`` held at ``pin_goals``.
 
     Parameters
@@ -172,7 +177,8 @@ def solve_drag(model: JointModel, q: np.ndarray, joint: int, target: np.ndarray,
     target : (3,) metres, world frame
     pins : joint indices whose origins stay at ``pin_goals`` ((P, 3) metres; default: where ``q`` has them)
     damping : λ of the damped least squares, metres; max_step : metres per iteration (target clamping)
-    max_iterations : per stage
+    max_iterations : per stage; tolerance : stop when no DOF moves more than this (rad or m)
+    movable : (D,) bool, the DOFs that may move (default :func:`movable_dofs` of the joint and pins)
 
     Returns
     -------
@@ -184,19 +190,22 @@ def solve_drag(model: JointModel, q: np.ndarray, joint: int, target: np.ndarray,
     pins = [int(p) for p in pins if int(p) != joint]
     x0, _ = model(q)
     goals_p = x0[pins] if pin_goals is None else np.asarray(pin_goals, dtype=float).reshape(len(pins), 3)
-    movable = movable_dofs(sk, [joint, *pins], move_root=bool(pins))
+    if movable is None:
+        movable = movable_dofs(sk, [joint, *pins], move_root=bool(pins))
     points = np.array([joint, *pins], dtype=int)
     goals = np.vstack([target[None], goals_p])
     weights = np.array([1.0] + [pin_weight] * len(pins))
-    q, steps = _bounded_dls(model, q, points, goals, weights, movable, damping=damping, max_step=max_step,
-                            max_iterations=max_iterations, tolerance=1e-7)
-    if pins:
-        q, more = _bounded_dls(model, q, points[1:], goals_p, np.ones(len(pins)), movable, damping=1e-5,
-                               max_step=None, max_iterations=20, tolerance=1e-10)
+    q, x, steps = _bounded_dls(model, q, points, goals, weights, movable, damping=damping, max_step=max_step,
+                               max_iterations=max_iterations, tolerance=tolerance)
+
+    def pin_error(x: np.ndarray) -> float:
+        return float(np.linalg.norm(x[pins] - goals_p, axis=-1).max()) if pins else 0.0
+
+    if pin_error(x) > 1e-9:  # stage 2 only when stage 1 left the pins off by more than a nanometre
+        q, x, more = _bounded_dls(model, q, points[1:], goals_p, np.ones(len(pins)), movable, damping=1e-5,
+                                  max_step=None, max_iterations=20, tolerance=1e-10, reached=1e-10)
         steps += more
-    x, _ = model(q)
-    pin_error = float(np.linalg.norm(x[pins] - goals_p, axis=-1).max()) if pins else 0.0
-    return DragResult(q, float(np.linalg.norm(x[joint] - target)), pin_error, steps)
+    return DragResult(q, float(np.linalg.norm(x[joint] - target)), pin_error(x), steps, x)
 
 
 class _State(NamedTuple):
@@ -219,7 +228,7 @@ class PoseEditor:
         self._state = _State(np.array(motion.q), None, frozenset())
         self._undo: list[_State] = []
         self._undo_depth = undo_depth
-        self._drag: tuple[int, int, list[int], np.ndarray] | None = None
+        self._drag: tuple[int, int, list[int], np.ndarray, np.ndarray] | None = None
 
     # -- reading -------------------------------------------------------------------------------
     @property
@@ -264,15 +273,17 @@ class PoseEditor:
             raise SpecificationError(f"pins must be joints 0..{self.skeleton.n_joints - 1}, got {pins}")
         x, _ = self.model(self.pose(frame))
         self._push(self._state)  # one undo step per drag, whatever the number of mouse events
-        self._drag = (frame, joint, pins, x[pins].copy())
+        movable = movable_dofs(self.skeleton, [joint, *pins], move_root=bool(pins))
+        self._drag = (frame, joint, pins, x[pins].copy(), movable)
 
     def drag_to(self, target: np.ndarray, *, final: bool = False) -> DragResult:
         """Solve for the current drag's target (world, metres) and make it the working pose."""
         if self._drag is None:
             raise SpecificationError("no drag in progress (send a drag with 'begin' first)")
-        frame, joint, pins, goals = self._drag
+        frame, joint, pins, goals, movable = self._drag
         result = solve_drag(self.model, self.pose(frame), joint, target, pins=pins, pin_goals=goals,
-                            max_iterations=400 if final else 60)
+                            movable=movable, max_iterations=400 if final else 60,
+                            tolerance=1e-10 if final else 1e-7)
         self._state = self._state._replace(working=(frame, result.q))
         if final:
             self._drag = None

@@ -328,9 +328,8 @@ class ViewerServer:
         t0 = time.perf_counter()
         result = editor.drag_to(np.array(req["target"]), final=req["phase"] == "end")
         seconds = time.perf_counter() - t0
-        x, _ = editor.model(result.q)
         return {"type": "pose", "actor": actor, "frame": req["frame"], "joint": req["joint"],
-                "positions": np.round(x.ravel(), 7).tolist(), "q": result.q.tolist(),
+                "positions": np.round(result.positions.ravel(), 7).tolist(), "q": result.q.tolist(),
                 "distance_mm": result.distance * 1e3, "pin_error_mm": result.pin_error * 1e3,
                 "violations": int(sk.limit_violations(result.q)), "iterations": result.iterations,
                 "solve_ms": seconds * 1e3}
