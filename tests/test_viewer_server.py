@@ -5,6 +5,7 @@ from __future__ import annotations
 import asyncio
 import json
 import random
+from concurrent.futures import ThreadPoolExecutor
 
 import aiohttp
 import pytest
@@ -24,7 +25,10 @@ def server(viewer_walk):
 
 
 def run(coro):
-    return asyncio.run(coro)
+    """Run ``coro`` on a fresh event loop in its own thread (playwright's sync API, used by the browser
+    tests in the same session, leaves a loop marked running on the main thread)."""
+    with ThreadPoolExecutor(1) as pool:
+        return pool.submit(asyncio.run, coro).result()
 
 
 async def _status(url: str, **kw) -> tuple[int, bytes]:
