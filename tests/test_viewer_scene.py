@@ -77,3 +77,18 @@ def test_viewer_exports_exist():
     from retarget import viewer
 
     assert viewer.__all__ and all(hasattr(viewer, n) for n in viewer.__all__)
+
+
+def test_objects_in_memory_with_a_calibrated_subject(viewer_walk):
+    from mocap.rigs import rig_from_dict, rig_to_dict
+
+    rig, motion = viewer_walk["rig"], viewer_walk["motion"]
+    # a "calibrated subject": the same joints, every marker moved 1 cm along its joint's x axis
+    data = rig_to_dict(rig.skeleton, rig.markers.with_offsets(rig.markers.offsets + [0.01, 0.0, 0.0]))
+    subject = rig_from_dict(data)
+    capture = subject.markers.to_trajectories(motion.q, motion.rate)
+    actor = load_scene([motion, capture, subject]).actors[0]
+    assert actor.name == "motion1" and actor.sources == ()
+    assert np.nanmax(actor.residuals) < 1e-9  # measured against the subject's markers, not the rig's
+    plain = load_scene([motion, capture]).actors[0]
+    assert np.allclose(plain.residuals, 0.01, atol=1e-9)

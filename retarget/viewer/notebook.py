@@ -13,6 +13,7 @@ from typing import Any
 
 from mocap.markers import Trajectories
 from mocap.motion import Motion
+from mocap.rigs import Rig
 from retarget.viewer.server import ViewerServer, serve
 
 __all__ = ["show", "stop_all"]
@@ -20,7 +21,7 @@ __all__ = ["show", "stop_all"]
 _SERVERS: list[ViewerServer] = []
 
 
-def show(paths: Sequence[str | Path | Motion | Trajectories], *, width: int | str = "100%", height: int = 520, port: int = 0,
+def show(paths: Sequence[str | Path | Motion | Trajectories | Rig], *, width: int | str = "100%", height: int = 520, port: int = 0,
          rig: str | None = None, out_dir: str | Path | None = None) -> Any:
     """Serve ``paths`` (as :func:`~retarget.viewer.server.serve`) and return an ``IPython.display.IFrame`` of it.
 

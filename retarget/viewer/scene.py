@@ -206,11 +206,12 @@ def _motion_actor(path: Path, motion: Motion, rigs: list[Rig], capture: Trajecto
                  tuple(sources))
 
 
-def load_scene(items: Sequence[str | Path | Motion | Trajectories], *, rig: str | None = None) -> Scene:
-    """Read files (or take in-memory motions and captures) into actors, as the module docstring says.
+def load_scene(items: Sequence[str | Path | Motion | Trajectories | Rig], *, rig: str | None = None) -> Scene:
+    """Read files (or take objects in memory) into actors, as the module docstring says.
 
-    ``items``: paths of motions, captures, fit reports and rigs, or :class:`Motion` /
-    :class:`Trajectories` objects (a fit just made in a notebook; named ``motion1``, ``capture2``, …).
+    ``items``: paths of motions, captures, fit reports and rigs, or :class:`Motion`,
+    :class:`Trajectories` and :class:`~mocap.rigs.Rig` objects (a fit just made in a notebook, its
+    capture and the calibrated subject; named ``motion1``, ``capture2``, … by their place).
     Raises :class:`FormatError` for a bad file.
     """
     if not items:
@@ -226,6 +227,9 @@ def load_scene(items: Sequence[str | Path | Motion | Trajectories], *, rig: str 
             continue
         if isinstance(item, Trajectories):
             captures.append((Path(f"capture{i}"), item))
+            continue
+        if isinstance(item, Rig):
+            rigs.append(item)
             continue
         path = Path(item).resolve()
         files.append(path)

@@ -38,6 +38,7 @@ from aiohttp import WSMsgType, web
 from mocap.errors import MocapError, SpecificationError
 from mocap.markers import Trajectories
 from mocap.motion import Motion
+from mocap.rigs import Rig
 from retarget.viewer.posing import PoseEditor
 from retarget.viewer.protocol import MAX_MESSAGE_CHARS, ProtocolError, parse_message
 from retarget.viewer.scene import Scene, actor_json, load_scene, scene_json
@@ -354,7 +355,7 @@ class ViewerServer:
                 "keys": editor.keys}
 
 
-def serve(paths: Sequence[str | Path | Motion | Trajectories], *, port: int = 0, open_browser: bool = True, host: str = "127.0.0.1",
+def serve(paths: Sequence[str | Path | Motion | Trajectories | Rig], *, port: int = 0, open_browser: bool = True, host: str = "127.0.0.1",
           rig: str | None = None, out_dir: str | Path | None = None) -> ViewerServer:
     """Read ``paths`` (files, or in-memory Motion / Trajectories), start a :class:`ViewerServer`, open a tab.
 
