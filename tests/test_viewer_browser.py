@@ -104,6 +104,8 @@ def test_canvas_shows_the_skeleton_where_fk_puts_it(page, viewer_walk):
         c = camera(page)
         errors.append(np.linalg.norm(magenta_centroid(screenshot(page)) - project(c, truth[k, hand])))
     assert max(errors) <= 2.0, f"drawn vs FK, px: {errors}"
+    # the capture's markers are the rig's model markers: residuals ~0, shown green, RMS in the HUD
+    assert "marker RMS 0.0 mm" in page.locator("#hud").inner_text()
 
 
 def drag(pg, start: np.ndarray, end: np.ndarray, steps: int = 15) -> None:

@@ -195,6 +195,19 @@ function draw() {
   hud();
 }
 
+// a report's per-frame RMS, else the RMS of the markers' residuals at the frame (as render's HUD)
+function frameRms(a, f) {
+  if (a.rms && a.rms[f] !== null && a.rms[f] !== undefined) return a.rms[f];
+  if (!a.markers) return null;
+  const M = a.markers.names.length;
+  let sum = 0, n = 0;
+  for (let m = 0; m < M; m++) {
+    const r = a.markers.residuals[f * M + m];
+    if (r !== null) { sum += r * r; n += 1; }
+  }
+  return n ? Math.sqrt(sum / n) : null;
+}
+
 function hud() {
   const a0 = state.actors[0]?.data;
   if (!a0) return;
@@ -203,7 +216,8 @@ function hud() {
   state.actors.forEach((actor) => {
     const a = actor.data, f = actorFrame(actor);
     let text = `${a.name}: frame ${f}`;
-    if (a.rms && a.rms[f] !== null && a.rms[f] !== undefined) text += `, marker RMS ${(a.rms[f] * 1000).toFixed(1)} mm`;
+    const rms = frameRms(a, f);
+    if (rms !== null) text += `, marker RMS ${(rms * 1000).toFixed(1)} mm`;
     const keys = state.keys[actor.index];
     if (keys && keys.length) text += `, keys ${keys.join(' ')}`;
     if (a.note) text += `  (${a.note})`;
@@ -222,13 +236,18 @@ function setFrame(k) {
   state.time = k / a0.rate;
   state.frame = k;
   $('timeline').value = String(k);
+  dropStaleWorking();
+  draw();
+}
+
+// an unkeyed pose is dropped when its actor shows another frame (undo on the server brings it back)
+function dropStaleWorking() {
   state.actors.forEach((actor) => {
     if (actor.working && actor.working.frame !== actorFrame(actor)) {
-      actor.working = null;  // an unkeyed pose is dropped when the frame changes (undo brings it back)
+      actor.working = null;
       send({ type: 'frame', actor: actor.index, frame: actorFrame(actor) });
     }
   });
-  draw();
 }
 
 // --- WebSocket ------------------------------------------------------------------------------
@@ -415,6 +434,7 @@ function tick(now) {
     if (state.time * a0.rate > a0.frames - 1) state.time = 0;
     state.frame = actorFrame(state.actors[0]);
     $('timeline').value = String(state.frame);
+    dropStaleWorking();
     state.dirty = true;
   }
   if (state.dirty) draw();
