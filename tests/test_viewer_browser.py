@@ -285,3 +285,37 @@ def test_two_files_side_by_side_and_overlaid(viewer_browser, viewer_walk):
         pg.close()
     finally:
         srv.stop()
+
+
+def test_markers_are_coloured_by_residual(viewer_browser, viewer_walk):
+    from mocap.io import save
+    from mocap.markers import Trajectories
+
+    rig, motion = viewer_walk["rig"], viewer_walk["motion"]
+    names = rig.markers.names
+    measured = rig.markers.positions(motion.q)
+    off = names.index("RFHD")
+    measured[:, off, 2] += 0.05  # 5 cm above where the fit puts it: red (> 40 mm)
+    path = viewer_walk["folder"] / "walk_off.c3d"
+    save(Trajectories(names, measured, motion.rate), path)
+    srv = serve([viewer_walk["bvh"], path], open_browser=False)
+    try:
+        pg = viewer_browser.new_page(viewport=VIEWPORT, device_scale_factor=1)
+        pg.goto(srv.url)
+        pg.wait_for_function("window.viewer && window.viewer.ready", timeout=30000)
+        set_frame(pg, 20)
+        c = camera(pg)
+        img = screenshot(pg)
+        colors = pg.evaluate("window.viewer.state.data.residual_colors")
+
+        def color_at(x: np.ndarray) -> np.ndarray:
+            u, v = np.round(project(c, x)).astype(int)
+            return img[v - 1:v + 1, u - 1:u + 1].reshape(-1, 3).mean(0) / 255.0
+
+        bad = color_at(measured[20, off])
+        good = color_at(measured[20, names.index("LFHD")])
+        assert np.abs(bad - colors["bad_color"]).max() < 0.1, bad
+        assert np.abs(good - colors["ok"]).max() < 0.1, good
+        pg.close()
+    finally:
+        srv.stop()

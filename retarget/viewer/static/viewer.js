@@ -7,6 +7,8 @@ import { OrbitControls } from 'three/addons/controls/OrbitControls.js';
 const SKELETON_COLORS = [[0.25, 0.45, 0.85], [0.95, 0.55, 0.15], [0.6, 0.35, 0.75], [0.2, 0.65, 0.6]];
 const JOINT_RADIUS = 0.025, BONE_RADIUS = 0.014, MARKER_RADIUS = 0.012;
 const $ = (id) => document.getElementById(id);
+// colours are given as on screen (render's palette is sRGB); three.js works in linear RGB
+const srgb = (rgb) => new THREE.Color().setRGB(rgb[0], rgb[1], rgb[2], THREE.SRGBColorSpace);
 
 const state = {
   data: null, frame: 0, time: 0, playing: false, layout: 'side', actors: [], active: 0,
@@ -19,7 +21,7 @@ const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffe
 renderer.setPixelRatio(window.devicePixelRatio);
 $('stage').appendChild(renderer.domElement);
 const scene3 = new THREE.Scene();
-scene3.background = new THREE.Color(0.13, 0.14, 0.16);
+scene3.background = srgb([0.13, 0.14, 0.16]);
 const camera = new THREE.PerspectiveCamera(40, 1, 0.05, 200);
 camera.up.set(0, 0, 1);
 const controls = new OrbitControls(camera, renderer.domElement);
@@ -56,9 +58,9 @@ function buildActor(a, index) {
   const actor = { data: a, group, index, offset: new THREE.Vector3(), working: null, pins: new Set() };
   const J = a.joints.length;
   if (J > 0) {
-    actor.joints = new THREE.InstancedMesh(sphereGeo, new THREE.MeshStandardMaterial({ color: new THREE.Color(...col).multiplyScalar(1.2) }), J);
+    actor.joints = new THREE.InstancedMesh(sphereGeo, new THREE.MeshStandardMaterial({ color: srgb(col.map((v) => Math.min(1, v * 1.2))) }), J);
     actor.bones = a.parents.map((p, j) => [p, j]).filter(([p]) => p >= 0);
-    actor.boneMesh = new THREE.InstancedMesh(boneGeo, new THREE.MeshStandardMaterial({ color: new THREE.Color(...col) }), Math.max(1, actor.bones.length));
+    actor.boneMesh = new THREE.InstancedMesh(boneGeo, new THREE.MeshStandardMaterial({ color: srgb(col) }), Math.max(1, actor.bones.length));
     actor.joints.userData.actor = index;
     actor.pinMesh = new THREE.InstancedMesh(pinGeo, new THREE.MeshBasicMaterial({ color: 0xe03030 }), J);
     actor.pinMesh.count = 0;
@@ -136,7 +138,7 @@ function updateActor(actor) {
       const s = x === null ? 0 : MARKER_RADIUS;  // a missing sample is not drawn
       m4.makeScale(s, s, s).setPosition(x ?? 0, mk.positions[k + 1] ?? 0, mk.positions[k + 2] ?? 0);
       actor.markerMesh.setMatrixAt(m, m4);
-      actor.markerMesh.setColorAt(m, color.setRGB(...colorOfResidual(mk.residuals[f * M + m], rc)));
+      actor.markerMesh.setColorAt(m, color.setRGB(...colorOfResidual(mk.residuals[f * M + m], rc), THREE.SRGBColorSpace));
     }
     actor.markerMesh.instanceMatrix.needsUpdate = true;
     if (actor.markerMesh.instanceColor) actor.markerMesh.instanceColor.needsUpdate = true;
