@@ -64,7 +64,7 @@ def screenshot(pg) -> np.ndarray:
 
 def magenta_centroid(img: np.ndarray) -> np.ndarray:
     r, g, b = (img[..., i].astype(int) for i in range(3))
-    ys, xs = np.nonzero((r > 200) & (b > 200) & (g < 80))
+    ys, xs = np.nonzero((r > 200) & (b > 200) & (g < 40))  # not the unknown-residual marker colour (g = 77)
     assert xs.size > 10, "the highlighted joint is not on screen"
     return np.array([xs.mean() + 0.5, ys.mean() + 0.5])
 

@@ -62,7 +62,7 @@ function buildActor(a, index) {
     actor.bones = a.parents.map((p, j) => [p, j]).filter(([p]) => p >= 0);
     actor.boneMesh = new THREE.InstancedMesh(boneGeo, new THREE.MeshStandardMaterial({ color: srgb(col) }), Math.max(1, actor.bones.length));
     actor.joints.userData.actor = index;
-    actor.pinMesh = new THREE.InstancedMesh(pinGeo, new THREE.MeshBasicMaterial({ color: 0xe03030 }), J);
+    actor.pinMesh = new THREE.InstancedMesh(pinGeo, new THREE.MeshBasicMaterial({ color: 0xf2f2f2, wireframe: true }), J);
     actor.pinMesh.count = 0;
     group.add(actor.joints, actor.boneMesh, actor.pinMesh);
   }
