@@ -232,3 +232,15 @@ def test_stop_closes_open_tabs_promptly(viewer_walk):
     seconds, kind = run(go())
     assert seconds < 10 and kind in (aiohttp.WSMsgType.CLOSE, aiohttp.WSMsgType.CLOSED)
     assert srv.wait(0) and srv.session_count == 0
+
+
+def test_cli_module_has_what_a_retarget_subcommand_needs():
+    import argparse
+
+    from retarget.viewer import cli
+
+    assert cli.NAME == "view" and cli.HELP and "example" in cli.DESCRIPTION
+    parser = argparse.ArgumentParser()
+    cli.add_arguments(parser)
+    args = parser.parse_args(["a.bvh", "b.c3d", "--port", "8765", "--no-browser"])
+    assert args.files == ["a.bvh", "b.c3d"] and args.port == 8765 and args.no_browser and args.host == "127.0.0.1"
