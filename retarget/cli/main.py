@@ -31,6 +31,7 @@ COMMAND_MODULES = (
     "retarget.cli.keys",
     "retarget.cli.render",
     "retarget.cli.batch",
+    "retarget.cli.view",
 )
 
 EPILOG = """\
