@@ -268,6 +268,8 @@ def guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *
     if named and order is not None:
         kind = "body" if order[1]["head"] else "legs"
     units, s, units_conf, why = _units_for_height(height, kind, declared_metres_per_unit)
+    if kind == "unknown":  # without landmark names nothing says this is a person of human height
+        units_conf = min(units_conf, 0.45)
     evidence.append(why)
     return FrameGuess(up, units, s, height * s if units else math.nan, up_conf, units_conf, tuple(evidence))
 
@@ -311,7 +313,8 @@ def guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[
         order = np.argsort(dist)[::-1]
         a, b = leaves[order[0]], leaves[order[1]]
         d = x[root] - 0.5 * (x[a] + x[b])  # from between the feet up to the root
-        conf_base = 0.6 if abs(dist[order[0]] - dist[order[1]]) < 0.1 * dist[order[0]] else 0.3
+        # names are the evidence that this is a person at all; without them the guess is only a hint
+        conf_base = 0.45 if abs(dist[order[0]] - dist[order[1]]) < 0.1 * dist[order[0]] else 0.3
         evidence.append(f"no head/foot names: the two farthest leaves ({joint_names[a]}, {joint_names[b]}) "
                         "are taken as the feet")
     norm = float(np.linalg.norm(d))
@@ -326,6 +329,8 @@ def guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[
     height = float(np.ptp(x[:, axis]))
     kind = "body" if heads and feet else "unknown"
     units, s, units_conf, why = _units_for_height(height, kind, declared_metres_per_unit)
+    if kind == "unknown":  # a car or a robot is not of human height
+        units_conf = min(units_conf, 0.45)
     evidence.append(why)
     return FrameGuess(up, units, s, height * s if units else math.nan, up_conf, units_conf, tuple(evidence))
 

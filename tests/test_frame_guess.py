@@ -2,7 +2,7 @@
 rescaled copies of them; a wrong up axis is caught before a fit or calibration reports garbage.
 
 The truth of each real file is independent of the guesser: the C3D files are Z up in millimetres
-(their POINT:UNITS, checked against the heights in EXPECTED.md), the OpenSim TRCs Y up in mm, except
+(their POINT:UNITS, checked against the heights in EXPECTED.md; IST_Gait is in metres), the OpenSim TRCs Y up in mm, except
 the two copies of OpenSim's walking5 data, which are Z up although a TRC is read Y up by default
 (their pelvis markers sit 0.9 m above the feet along the file's Z).
 """
@@ -25,7 +25,7 @@ DATA = Path(__file__).resolve().parent / "data"
 #: file -> (up, units) of the file, as stated above
 CAPTURES = {
     "real/c3d/c3dorg_sample00_Codamotion_gaitwands_19970212.c3d": ("Z", "mm"),
-    "real/c3d/c3dorg_sample00_IST_Gait_with_EMG.c3d": ("Z", "mm"),
+    "real/c3d/c3dorg_sample00_IST_Gait_with_EMG.c3d": ("Z", "m"),
     "real/c3d/c3dorg_sample00_MAC_Sample_Jump2.c3d": ("Z", "mm"),
     "real/c3d/c3dorg_sample01_Eb015pi.c3d": ("Z", "mm"),
     "real/c3d/c3dorg_sample23_Vicon_analysis.c3d": ("Z", "mm"),

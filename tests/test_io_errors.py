@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 import mocap.io
-from mocap.errors import FormatError, FormatWarning, SpecificationError
+from mocap.errors import FormatError, FormatWarning, FrameWarning, SpecificationError
 from mocap.io import bvh, c3d, load, mot, parse_bytes, save, trc
 from mocap.markers import Trajectories
 
@@ -89,7 +89,7 @@ def test_c3d_short_data_section_reads_the_whole_frames_and_warns():
 def test_bad_options():
     data = SMALL_BVH.read_bytes()
     with pytest.raises(SpecificationError, match="unsupported up axis"):
-        bvh.parse(data, up="X")
+        bvh.parse(data, up="W")
     with pytest.raises(SpecificationError, match="unknown length unit 'furlong'"):
         bvh.parse(data, units="furlong")
     with pytest.raises(SpecificationError, match="root_offset"):
@@ -183,7 +183,8 @@ def test_c3d_parameter_problems_name_the_parameter():
 
 
 def test_c3d_units_override_and_options():
-    t = c3d.read(REAL / "c3d/c3dorg_sample00_IST_Gait_with_EMG.c3d", units="mm", analog=False)
+    with pytest.warns(FrameWarning, match="--units m"):  # the file is in metres, as the data show
+        t = c3d.read(REAL / "c3d/c3dorg_sample00_IST_Gait_with_EMG.c3d", units="mm", analog=False)
     ref = c3d.read(REAL / "c3d/c3dorg_sample00_IST_Gait_with_EMG.c3d")
     assert t.source_units == "mm" and "analog" not in t.meta
     np.testing.assert_allclose(t.positions * 1000, ref.positions, equal_nan=True)
@@ -356,7 +357,8 @@ def test_trc_whitespace_separated_and_units_override():
     a = trc.parse(spaced.encode())
     b = trc.read(WALK_TRC)
     np.testing.assert_allclose(a.positions, b.positions)
-    c = trc.read(WALK_TRC, units="cm", up="Z")
+    with pytest.warns(FrameWarning):  # cm and Z up are both wrong for this file, and the data say so
+        c = trc.read(WALK_TRC, units="cm", up="Z")
     assert (c.source_units, c.source_up) == ("cm", "Z")
     np.testing.assert_allclose(c.positions[..., 0], b.positions[..., 0] * 10)
     with pytest.warns(FormatWarning, match="Time column"):

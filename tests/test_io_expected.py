@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocap.errors import FormatWarning
+from mocap.errors import FormatWarning, FrameWarning
 from mocap.io import load, mot
 from mocap.io.axes import resolve_units, resolve_up
 from mocap.kinematics import joint_positions
@@ -300,9 +300,9 @@ def test_bvh_units_guess(key, bvh_files):
     e, m = EXPECTED[key], bvh_files[key]
     size = max(e["rest_pose_extent_xyz"])
     assert m.meta["units_guess"]["rest_size"] == pytest.approx(size, abs=TOL)
-    want = "m" if 0.3 <= size <= 3 else "cm" if 9.49 <= size <= 300 else None
+    # a human figure's height decides (mocap.frame_guess): the CMU conversion's 1/0.45 inch is found
+    want = {"bvh/cmu_12_01_walk_cgspeed.bvh": f"{0.0254 / 0.45:.12g}"}.get(key, "m" if 0.3 <= size <= 3 else "cm")
     assert m.meta["source_units"] == want
-    assert m.meta["units_guess"]["in_band"] == (0.3 <= size <= 3 or 30 <= size <= 300)
 
 
 def test_bvh_explicit_units_and_up():
@@ -312,12 +312,18 @@ def test_bvh_explicit_units_and_up():
     assert float(m.meta["source_units"]) == pytest.approx(cmu, rel=1e-11) and m.meta["units_guess"] is None
     height = np.ptp(m.joint_positions()[0, :, 2])
     assert 1.2 < height < 1.9  # a person, in metres, Z up
-    z = load(REAL / key, units="cm", up="Z")
+    with pytest.warns(FrameWarning) as said:  # read wrong on purpose (units and up): the data say so
+        z = load(REAL / key, units="cm", up="Z")
+    assert any("look Y up" in str(w.message) for w in said) and any("--units cmu" in str(w.message) for w in said)
     assert z.meta["source_up"] == "Z"
     np.testing.assert_allclose(z.joint_positions()[0], file_positions(m, m.joint_positions()[0]) * 0.01, atol=1e-12)
 
 
 # ----------------------------------------------------------------------------------------- TRC
+#: OpenSim's walking5 data are Z up although a TRC is read Y up by default (tests/test_frame_guess.py)
+Z_UP_TRC = ("trc/opensim_std_walking5_markers.trc", "trc/opensim_dataWithBlanksForMissingMarkers.trc")
+
+
 @pytest.mark.parametrize("key", TRC)
 def test_trc_header_names_and_samples(key):
     e = EXPECTED[key]
@@ -327,6 +333,9 @@ def test_trc_header_names_and_samples(key):
     assert t.meta["header"] == e["header"]
     rate = float(e["header"]["DataRate"])
     step = float(np.median(np.diff(t.meta["times"])))
+    frame = [w for w in caught if isinstance(w.message, FrameWarning)]  # Z-up data in a Y-up TRC
+    assert len(frame) == (key in Z_UP_TRC), [str(w.message) for w in frame]
+    caught = [w for w in caught if not isinstance(w.message, FrameWarning)]
     if abs(step * rate - 1) > 0.05:  # a time column that disagrees with DataRate decides, with a warning
         assert t.rate == pytest.approx(1 / step)
         assert [type(w.message) for w in caught] == [FormatWarning]

@@ -60,10 +60,11 @@ def guess_up(positions_file: np.ndarray, names=()) -> str | None:
     return None if g.up_confidence < 0.5 else g.up
 
 
-def frame_notes(g: FrameGuess, *, up: str, metres_per_unit: float) -> list[str]:
+def frame_notes(g: FrameGuess, *, up: str, metres_per_unit: float, guessed: bool) -> list[str]:
     """The warnings a reader raises when the data (``g``) disagree with the ``up`` axis and unit it is
-    about to use: each names the evidence and the option that fixes it; a guess too weak to check
-    anything says so too."""
+    about to use: each names the evidence and the option that fixes it. Where the reader acts on a
+    guess (``guessed``: the file or the user did not state the unit or the up axis), a guess too weak
+    to rely on says so too; a stated frame the data cannot confirm is used without a word."""
     notes: list[str] = []
     if g.up_confidence >= 0.5 and g.up != up:
         notes.append(f"read as {up} up, but the data look {g.up} up ({'; '.join(g.evidence)}); "
@@ -73,6 +74,6 @@ def frame_notes(g: FrameGuess, *, up: str, metres_per_unit: float) -> list[str]:
         notes.append(f"read in units of {metres_per_unit:g} m, which makes the figure "
                      f"{g.height_m / g.metres_per_unit * metres_per_unit:.3g} m tall; the data look like "
                      f"{g.units} ({g.height_m:.2f} m); if so, read it with --units {g.units}")
-    if g.low_confidence:
+    if g.low_confidence and guessed:
         notes.append(f"the up axis and units could not be checked against the data ({g.describe()})")
     return notes

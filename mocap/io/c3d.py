@@ -168,7 +168,8 @@ def parse(data: bytes, *, source: Source = None, up: str = "Z", units: str | flo
         up = guessed or "Z"
     up_letter, C = resolve_up(up)
     name = Path(source).name if source is not None else "<data>"
-    for n in frame_notes(guess, up=up_letter, metres_per_unit=scale):
+    for n in frame_notes(guess, up=up_letter, metres_per_unit=scale,
+                         guessed=auto_up or (units is None and not fields["units"])):
         warnings.warn(FrameWarning(f"{name}: {n}"), stacklevel=2)
     outputs = None
     if mo:

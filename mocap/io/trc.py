@@ -147,7 +147,7 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
     if auto_up:
         up = guessed or "Y"
     up_letter, C = resolve_up(up)
-    for n in frame_notes(guess, up=up_letter, metres_per_unit=scale):
+    for n in frame_notes(guess, up=up_letter, metres_per_unit=scale, guessed=auto_up):
         warnings.warn(FrameWarning(f"{name}: {n}"), stacklevel=2)
     positions = (values * scale) @ C.T
     steps = np.diff(times)
