@@ -103,13 +103,18 @@ class PiecewisePolynomial:
         return out
 
 
+def _single(coefs: np.ndarray, kind: str) -> PiecewisePolynomial:
+    """One polynomial piece about 0 with ``coefs`` from the constant term up."""
+    return PiecewisePolynomial(np.zeros(0), np.zeros(1), coefs.reshape(1, -1), kind)
+
+
 def constant(value: float) -> PiecewisePolynomial:
-    return PiecewisePolynomial([], [0.0], [[float(value)]], "Constant")
+    return _single(np.array([float(value)]), "Constant")
 
 
 def linear(slope: float, intercept: float) -> PiecewisePolynomial:
     """OpenSim's ``LinearFunction`` with ``<coefficients>slope intercept</coefficients>``."""
-    return PiecewisePolynomial([], [0.0], [[float(intercept), float(slope)]], "LinearFunction")
+    return _single(np.array([float(intercept), float(slope)]), "LinearFunction")
 
 
 def polynomial(coefficients: np.ndarray) -> PiecewisePolynomial:
@@ -117,7 +122,7 @@ def polynomial(coefficients: np.ndarray) -> PiecewisePolynomial:
     c = np.asarray(coefficients, dtype=float).reshape(-1)[::-1]
     if c.size == 0:
         c = np.zeros(1)
-    return PiecewisePolynomial([], [0.0], [c], "PolynomialFunction")
+    return _single(c, "PolynomialFunction")
 
 
 def _spline_pieces(x: np.ndarray, y: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray,

@@ -9,6 +9,7 @@ independent coordinates first, as OpenSim's constraints would.
 from __future__ import annotations
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from mocap.osim.model import Joint, OsimModel
 
@@ -23,7 +24,7 @@ __all__ = [
 ]
 
 
-def rotation_about_axis(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+def rotation_about_axis(axis: np.ndarray, angle: ArrayLike) -> np.ndarray:
     """Rotation matrices ``(..., 3, 3)`` by ``angle`` (radians, any shape) about the unit ``axis (3,)``."""
     angle = np.asarray(angle, dtype=float)
     x, y, z = (float(v) for v in axis)

@@ -140,8 +140,8 @@ def _read_v3(model_el: ET.Element, where: Where):
                                       floats(el, "orientation_in_parent", jh, 3, [0, 0, 0]))
         child_T = transform_from_xyz(floats(el, "location", jh, 3, [0, 0, 0]),
                                      floats(el, "orientation", jh, 3, [0, 0, 0]))
-        cset = el.find("CoordinateSet")
-        coord_els = [] if cset is None or cset.find("objects") is None else cset.find("objects").findall("Coordinate")
+        cset = el.find("CoordinateSet/objects")
+        coord_els = [] if cset is None else cset.findall("Coordinate")
         joint, cs = _joint(el, (child_text(el, "parent_body", jh), parent_T), (name, child_T), coord_els, jh)
         joints.append(joint)
         coords += cs
