@@ -47,9 +47,10 @@ def read_function(element: ET.Element, where: Where) -> PiecewisePolynomial:
             return fn.polynomial(floats(element, "coefficients", here))
         if tag in ("SimmSpline", "NaturalCubicSpline", "PiecewiseLinearFunction"):
             x, y = floats(element, "x", here), floats(element, "y", here)
-            make = {"SimmSpline": fn.simm_spline, "NaturalCubicSpline": fn.natural_cubic_spline,
-                    "PiecewiseLinearFunction": fn.piecewise_linear}[tag]
-            return make(x, y)
+            if tag == "PiecewiseLinearFunction":
+                return fn.piecewise_linear(x, y)
+            # OpenSim 4 renames NaturalCubicSpline to SimmSpline when it reads a file: the same spline
+            return fn.simm_spline(x, y, tag)
         if tag == "MultiplierFunction":
             inner = find_function(element, here)
             if inner is None:

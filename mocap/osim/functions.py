@@ -1,6 +1,7 @@
 """OpenSim's one-variable functions (``Constant``, ``LinearFunction``, ``PolynomialFunction``,
-``SimmSpline``, ``NaturalCubicSpline``, ``PiecewiseLinearFunction``, ``MultiplierFunction``) as one
-representation: a piecewise polynomial.
+``SimmSpline``, ``PiecewiseLinearFunction``, ``MultiplierFunction``) as one representation: a
+piecewise polynomial. (OpenSim 4 reads a ``NaturalCubicSpline`` element as a ``SimmSpline``: it
+renames the type on load, so :mod:`mocap.osim.function_xml` does the same.)
 
 Every function becomes :class:`PiecewisePolynomial`: pieces separated by increasing ``breaks``, piece
 ``k`` is ``Σₚ coefs[k, p] · (x − origins[k])ᵖ``. The numpy evaluation here and the CasADi one in
@@ -25,8 +26,6 @@ __all__ = [
     "constant",
     "fmm_spline_coefficients",
     "linear",
-    "natural_cubic_spline",
-    "natural_spline_coefficients",
     "piecewise_linear",
     "polynomial",
     "simm_spline",
@@ -77,7 +76,12 @@ class PiecewisePolynomial:
 
     def scaled(self, factor: float) -> PiecewisePolynomial:
         """``factor · f`` (OpenSim's ``MultiplierFunction``)."""
-        return PiecewisePolynomial(self.breaks, self.origins, self.coefs * float(factor), self.kind)
+        return PiecewisePolynomial(self.breaks, self.origins, self.coefs * float(factor), "MultiplierFunction")
+
+    @property
+    def is_unit_linear(self) -> bool:
+        """An OpenSim ``LinearFunction`` of slope ±1 and intercept 0 (the coordinate as it is, or mirrored)."""
+        return self.kind == "LinearFunction" and self.coefs.tolist() in ([[0.0, 1.0]], [[0.0, -1.0]])
 
     def __call__(self, x: np.ndarray) -> np.ndarray:
         """Values at ``x`` (any shape; the result has the same shape)."""
@@ -181,33 +185,6 @@ def fmm_spline_coefficients(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, n
     return b, c, d
 
 
-def natural_spline_coefficients(x: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """``(b, c, d)`` of the natural cubic spline (zero second derivative at both ends), same layout as
-    :func:`fmm_spline_coefficients`."""
-    x = np.asarray(x, dtype=float)
-    y = np.asarray(y, dtype=float)
-    n = x.size
-    b, c, d = np.zeros(n), np.zeros(n), np.zeros(n)
-    h = np.maximum(TINY, np.diff(x))
-    slopes = (y[1:] - y[:-1]) / h
-    if n == 2:
-        b[:] = slopes[0]
-        return b, c, d
-    # second derivatives m at the knots: tridiagonal system with m[0] = m[n-1] = 0
-    A = np.zeros((n, n))
-    r = np.zeros(n)
-    A[0, 0] = A[-1, -1] = 1.0
-    for i in range(1, n - 1):
-        A[i, i - 1], A[i, i], A[i, i + 1] = h[i - 1], 2.0 * (h[i - 1] + h[i]), h[i]
-        r[i] = 6.0 * (slopes[i] - slopes[i - 1])
-    m = np.linalg.solve(A, r)
-    b[:-1] = slopes - h * (2.0 * m[:-1] + m[1:]) / 6.0
-    c[:-1] = m[:-1] / 2.0
-    d[:-1] = (m[1:] - m[:-1]) / (6.0 * h)
-    b[-1] = slopes[-1] + h[-1] * (m[-2] + 2.0 * m[-1]) / 6.0
-    return b, c, d
-
-
 def _check_points(x: np.ndarray, y: np.ndarray, kind: str, minimum: int = 2) -> tuple[np.ndarray, np.ndarray]:
     x = np.asarray(x, dtype=float).reshape(-1)
     y = np.asarray(y, dtype=float).reshape(-1)
@@ -220,16 +197,10 @@ def _check_points(x: np.ndarray, y: np.ndarray, kind: str, minimum: int = 2) -> 
     return x, y
 
 
-def simm_spline(x: np.ndarray, y: np.ndarray) -> PiecewisePolynomial:
+def simm_spline(x: np.ndarray, y: np.ndarray, kind: str = "SimmSpline") -> PiecewisePolynomial:
     """OpenSim's ``SimmSpline`` through ``(x, y)``, extrapolated along its end slopes."""
-    x, y = _check_points(x, y, "SimmSpline")
-    return _spline_pieces(x, y, *fmm_spline_coefficients(x, y), "SimmSpline")
-
-
-def natural_cubic_spline(x: np.ndarray, y: np.ndarray) -> PiecewisePolynomial:
-    """OpenSim's ``NaturalCubicSpline`` through ``(x, y)``, extrapolated along its end slopes."""
-    x, y = _check_points(x, y, "NaturalCubicSpline")
-    return _spline_pieces(x, y, *natural_spline_coefficients(x, y), "NaturalCubicSpline")
+    x, y = _check_points(x, y, kind)
+    return _spline_pieces(x, y, *fmm_spline_coefficients(x, y), kind)
 
 
 def piecewise_linear(x: np.ndarray, y: np.ndarray) -> PiecewisePolynomial:

@@ -117,9 +117,10 @@ def joint_axes(element: ET.Element, coordinates: list[str], where: Where) -> lis
 
 
 def motion_types(axes: list[TransformAxis], coordinates: list[str]) -> dict[str, str]:
-    """OpenSim's motion type of each coordinate: rotational (translational) if it drives a rotation
-    (only translation) axis through a linear function, coupled if through any other function (the
-    patella's angle driven by a spline); a coordinate that drives nothing counts as rotational."""
+    """OpenSim's motion type of each coordinate: rotational (translational) if the first rotation
+    (else translation) axis it drives takes it as it is (``LinearFunction`` of slope ±1, intercept 0),
+    coupled if through any other function (the patella's angle through a spline, a linear function
+    of slope 0.5); a coordinate that drives nothing counts as rotational. Checked against OpenSim."""
     out = {}
     for name in coordinates:
         used = [ax for ax in axes if ax.coordinate == name]
@@ -127,7 +128,7 @@ def motion_types(axes: list[TransformAxis], coordinates: list[str]) -> dict[str,
         first = rot[0] if rot else (used[0] if used else None)
         if first is None:
             out[name] = ROTATIONAL
-        elif first.function.kind not in ("LinearFunction", "Constant"):
+        elif not first.function.is_unit_linear:
             out[name] = COUPLED
         else:
             out[name] = ROTATIONAL if rot else TRANSLATIONAL

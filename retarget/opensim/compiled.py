@@ -2,8 +2,10 @@
 virtual machine when no compiler is found.
 
 The cache lives in ``$MOCAP_RETARGET_CACHE/osim`` (else ``~/.cache/mocap-retarget/osim``), one folder
-per hash of the generated C source, so any change of the model or the problem makes a new library
-and a stale one is never loaded. A library is compiled under a temporary name and renamed.
+per hash of a description of everything the code depends on (every number of the model's kinematics,
+the markers and tasks, CasADi's version, the flags), so a cached library is loaded without building
+the expression graphs at all, and any change makes a new library. A library is compiled under a
+temporary name and renamed.
 """
 
 from __future__ import annotations
@@ -13,6 +15,7 @@ import os
 import shutil
 import subprocess
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import casadi as ca
@@ -37,39 +40,44 @@ def _compiler() -> str | None:
     return None
 
 
-def compiled(function: ca.Function, *, compile: bool | None = None, log=None) -> tuple[ca.Function, bool]:
+def compiled(build: Callable[[], ca.Function], key: str, name: str, *, compile: bool | None = None,
+             log=None) -> tuple[ca.Function, bool]:
     """``(function ready to call, whether it is compiled)``.
 
+    build : makes the CasADi function (called only when the library is not cached, or without a compiler)
+    key : a description of everything the generated code depends on (hashed with CasADi's version
+        and the compiler flags into the cache folder's name)
+    name : the function's name
     compile : True (require a compiler), False (never compile), None (compile when possible)
     log : callable taking a message, told about a compilation before it starts
     """
     if compile is False:
-        return function, False
+        return build(), False
     cc = _compiler()
     if cc is None:
         if compile:
             raise RuntimeError("compiled IK functions were requested but no C compiler was found (set $CC)")
-        return function, False
-    with tempfile.TemporaryDirectory() as tmp:
-        cname = "osim_ik.c"
-        gen = ca.CodeGenerator(cname, {"with_header": False})
-        gen.add(function)
-        gen.generate(tmp + os.sep)
-        source = (Path(tmp) / cname).read_bytes()
-        key = hashlib.sha256(source + " ".join(CFLAGS).encode()).hexdigest()[:20]
-        folder = cache_root() / key
-        lib = folder / f"osim_{key}.so"
-        if not lib.exists():
-            if log is not None:
-                log(f"compiling the IK function into {folder} (once per model and marker set)")
-            folder.mkdir(parents=True, exist_ok=True)
-            tmp_lib = folder / f".tmp-{os.getpid()}-{lib.name}"
+        return build(), False
+    version = str(getattr(ca, "__version__", ""))
+    digest = hashlib.sha256("\n".join([key, version, *CFLAGS]).encode()).hexdigest()[:20]
+    folder = cache_root() / digest
+    lib = folder / f"osim_{digest}.so"
+    if not lib.exists():
+        function = build()
+        if log is not None:
+            log(f"compiling the IK function into {folder} (once per model and marker set)")
+        folder.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=folder) as tmp:
+            cname = "osim_ik.c"
+            gen = ca.CodeGenerator(cname, {"with_header": False})
+            gen.add(function)
+            gen.generate(tmp + os.sep)
+            tmp_lib = Path(tmp) / lib.name
             proc = subprocess.run([cc, *CFLAGS, "-o", str(tmp_lib), str(Path(tmp) / cname), "-lm"],
                                   capture_output=True, text=True, check=False)
             if proc.returncode != 0:
-                tmp_lib.unlink(missing_ok=True)
                 if compile:
                     raise RuntimeError(f"compiling the IK function failed: {proc.stderr.strip()[-2000:]}")
                 return function, False
             os.replace(tmp_lib, lib)
-    return ca.external(function.name(), str(lib)), True
+    return ca.external(name, str(lib)), True

@@ -21,6 +21,7 @@ the model's default pose, as OpenSim's does.
 from __future__ import annotations
 
 import dataclasses
+import json
 import time
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -38,6 +39,9 @@ from retarget.opensim.symbolic import full_coordinates_sx, model_sx
 
 __all__ = ["IKResult", "OpenSimIK", "SolverOptions"]
 
+#: Bump when the generated function changes, so cached libraries of the old code are not loaded.
+_CODE_VERSION = "osim-ik-step-1"
+
 
 @dataclass(frozen=True)
 class SolverOptions:
@@ -52,7 +56,7 @@ class SolverOptions:
 
     max_iterations: int = 100
     first_max_iterations: int = 2000
-    tolerance: float = 1e-12
+    tolerance: float = 1e-9
     step_tolerance: float = 1e-9
     compile: bool | None = None
     extrapolate: bool = True
@@ -122,9 +126,29 @@ class OpenSimIK:
         self.lower = np.array([c.range[0] if c.clamped else -np.inf for c in coords])
         self.upper = np.array([c.range[1] if c.clamped else np.inf for c in coords])
         self.fixed = np.array([c.default for c in model.coordinates])
-        self._function, self.compiled = compiled(self._build(dataclasses.replace(model, markers=tuple(used))),
-                                                 compile=self.options.compile, log=log)
+        used_model = dataclasses.replace(model, markers=tuple(used))
+        self._function, self.compiled = compiled(lambda: self._build(used_model), self._key(used_model),
+                                                 "osim_ik_step", compile=self.options.compile, log=log)
         self._bind()
+
+    def _key(self, model: OsimModel) -> str:
+        """Everything the generated code depends on, as text (see :func:`retarget.opensim.compiled.compiled`)."""
+
+        def fn(f) -> list:
+            return [f.breaks.tolist(), f.origins.tolist(), f.coefs.tolist()]
+
+        desc = {
+            "code": _CODE_VERSION,
+            "coordinates": list(model.coordinate_names),
+            "joints": [[j.parent, j.child, j.parent_T_frame.tolist(), j.child_T_frame.tolist(),
+                        [[a.coordinate, a.axis.tolist(), a.is_rotation, fn(a.function)] for a in j.axes]]
+                       for j in model.joints],
+            "couplers": [[c.dependent, c.independent, c.scale, fn(c.function)] for c in model.couplers],
+            "markers": [[m.body, m.location.tolist()] for m in model.markers],
+            "free": list(self.free),
+            "tasks": self.task_columns.tolist(),
+        }
+        return json.dumps(desc, sort_keys=True)
 
     def _build(self, model: OsimModel) -> ca.Function:
         """``osim_ik_step``: the cost at ``x`` and the box-constrained Levenberg–Marquardt trial point.
