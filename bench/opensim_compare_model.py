@@ -8,13 +8,16 @@ its bundled CasADi clashes with the project's), ours through
 per-frame marker RMS of each (OpenSim's from its ``_ik_marker_errors.sto``, and recomputed with our
 forward kinematics from its ``.mot`` as a check that both solve the same problem), the RMS
 difference of every coordinate from OpenSim's ``.mot`` (degrees, or mm for translations; the worst
-coordinate and the mean), entries of clamped coordinates outside their ranges, and frames per
+coordinate and the mean; coupled coordinates in mrad), entries of clamped coordinates outside their
+ranges, and frames per
 second: OpenSim's tool run, our per-frame solves and our whole call (reading, building — the
 compiled library cached — solving and writing).
 
 Trials: gait2354 subject01 walk (``../shared/data/opensim``), the three gait2392 subject01 free
 walks and the Rajagopal 2016 running trial (``../shared/data/opensim_more``; its scaled model is made
 first by OpenSim's ScaleTool from the generic model and ``scale_setup_run.xml``, as the setup expects).
+Where a setup's ``accuracy`` is looser than ``--tight`` (Rajagopal's 1e-4), OpenSim stops short of
+the optimum; it is run a second time at ``--tight`` to compare the optimum itself.
 The setups' time ranges are clipped to the frames the trials hold (the generic gait2392 setup's
 0.5–4 s misses walks 02 and 03 entirely: those are solved whole).
 
@@ -81,7 +84,7 @@ print(json.dumps({"ok": bool(ok)}))
 IK_SCRIPT = r"""
 import json, sys, time, opensim as osim
 osim.Logger.setLevelString("error")
-setup, model, trc, start, end, out = sys.argv[1:7]
+setup, model, trc, start, end, out, accuracy = sys.argv[1:8]
 tool = osim.InverseKinematicsTool(setup)
 osim_model = osim.Model(model)  # the tool keeps a pointer: keep the model alive
 tool.setModel(osim_model)
@@ -91,6 +94,8 @@ tool.setEndTime(float(end))
 tool.setResultsDir(out)
 tool.setOutputMotionFileName(out + "/opensim_ik.mot")
 tool.set_report_errors(True)
+if accuracy != "setup":
+    tool.set_accuracy(float(accuracy))
 t0 = time.perf_counter()
 ok = tool.run()
 print(json.dumps({"ok": bool(ok), "seconds": time.perf_counter() - t0}))
@@ -124,8 +129,11 @@ def rajagopal_scaled(data: Path, work: Path) -> Path:
     return work / "Scale" / "subject_scaled_run.osim"
 
 
-def run_opensim(model: Path, setup: Path, trc: Path, time_range: tuple[float, float], out: Path) -> dict:
-    res = run_script(IK_SCRIPT, str(setup), str(model), str(trc), repr(time_range[0]), repr(time_range[1]), str(out))
+def run_opensim(model: Path, setup: Path, trc: Path, time_range: tuple[float, float], out: Path,
+                accuracy: float | None = None) -> dict:
+    out.mkdir(parents=True, exist_ok=True)
+    res = run_script(IK_SCRIPT, str(setup), str(model), str(trc), repr(time_range[0]), repr(time_range[1]), str(out),
+                     "setup" if accuracy is None else repr(accuracy))
     if not res["ok"]:
         raise RuntimeError(f"OpenSim's IK failed on {trc.name}")
     errors = sorted(out.glob("*_ik_marker_errors.sto"))
@@ -140,7 +148,18 @@ def _sto_columns(path: Path) -> dict[str, np.ndarray]:
     return {n: values[:, i] for i, n in enumerate(names)}
 
 
-def compare(trial: Trial, model_path: Path, work: Path) -> dict:
+def coordinate_differences(model, q: np.ndarray, mot_path: Path) -> np.ndarray:
+    """RMS over frames of ``q`` minus the ``.mot``'s coordinates, per coordinate: degrees, or mm for
+    translations (coupled coordinates, which OpenSim writes in radians, in milliradians)."""
+    rotational = model.is_rotational
+    table = mot.read(mot_path, translations=[c.name for c, r in zip(model.coordinates, rotational) if not r])
+    if table.n_frames != q.shape[0]:
+        raise RuntimeError(f"{mot_path.name}: {table.n_frames} frames, ours {q.shape[0]}")
+    q_ref = np.column_stack([table.column(n) for n in model.coordinate_names])
+    return np.sqrt(np.mean((q - q_ref) ** 2, axis=0)) * np.where(rotational, np.degrees(1.0), 1e3)
+
+
+def compare(trial: Trial, model_path: Path, work: Path, tight: float | None = None) -> dict:
     setup = read_ik_setup(trial.setup)
     model = read_osim(model_path)
     data = read_marker_data(trial.trc)
@@ -165,8 +184,7 @@ def compare(trial: Trial, model_path: Path, work: Path) -> dict:
     if os_mot.n_frames != len(result.times) or np.max(np.abs(os_mot.times - result.times)) > 1e-3:
         raise RuntimeError(f"{trial.name}: OpenSim solved {os_mot.n_frames} frames, we solved {len(result.times)}")
     q_os = np.column_stack([os_mot.column(n) for n in model.coordinate_names])
-    scale = np.where(rotational, np.degrees(1.0), 1e3)  # degrees, or mm for translations
-    diff_rms = np.sqrt(np.mean((result.q - q_os) ** 2, axis=0)) * scale
+    diff_rms = coordinate_differences(model, result.q, os_run["mot"])
     os_err = _sto_columns(os_run["errors"])
     # OpenSim's solution scored with our forward kinematics, on the markers and frames we score
     used = [model.marker_names.index(n) for n in result.marker_names]
@@ -182,6 +200,17 @@ def compare(trial: Trial, model_path: Path, work: Path) -> dict:
 
     worst = int(np.argmax(diff_rms))
     n = len(result.times)
+    tight_row = None
+    if tight is not None and setup.accuracy > tight:
+        # the setup's accuracy lets OpenSim stop short of the optimum: solve again, to the same optimum
+        os_tight = run_opensim(model_path, trial.setup, trial.trc, time_range, out / "tight", accuracy=tight)
+        d = coordinate_differences(model, result.q, os_tight["mot"])
+        tight_err = _sto_columns(os_tight["errors"])
+        j = int(np.argmax(d))
+        tight_row = {"accuracy": tight, "marker_rms_mean_mm": float(np.mean(tight_err["marker_error_RMS"]) * 1e3),
+                     "frames_per_second": n / os_tight["seconds"], "worst": model.coordinate_names[j],
+                     "worst_value": float(d[j]), "mean": float(np.mean(d)),
+                     "above_0.5": [model.coordinate_names[k] for k in np.flatnonzero(d > 0.5)]}
     return {
         "trial": trial.name, "frames": n, "markers": len(result.marker_names), "time_range": time_range,
         "opensim": {"marker_rms_mean_mm": float(np.mean(os_err["marker_error_RMS"]) * 1e3),
@@ -194,6 +223,8 @@ def compare(trial: Trial, model_path: Path, work: Path) -> dict:
                  "outside_range": outside(result.q), "solve_seconds": result.seconds,
                  "frames_per_second": result.frames_per_second, "wall_frames_per_second": n / wall,
                  "iterations_mean": float(np.mean(result.iterations)), "compiled": rep["compiled"]},
+        "setup_accuracy": setup.accuracy,
+        "opensim_tight": tight_row,
         "coordinate_rms_difference": {
             "worst": model.coordinate_names[worst], "worst_value": float(diff_rms[worst]),
             "worst_unit": "deg" if rotational[worst] else "mm", "mean": float(np.mean(diff_rms)),
@@ -207,6 +238,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--trials", default="gait2354,gait2392,rajagopal")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--tight", type=float, default=1e-7,
+                    help="where a setup's accuracy is looser, run OpenSim again at this accuracy (0: never)")
     args = ap.parse_args(argv)
     if not opensim_importable():
         print("the opensim package is not importable: pip install opensim")
@@ -218,7 +251,7 @@ def main(argv: list[str] | None = None) -> int:
         for key in args.trials.split(","):
             for trial in table[key]:
                 model = trial.model or rajagopal_scaled(args.data, work / "rajagopal")
-                row = compare(trial, model, work)
+                row = compare(trial, model, work, args.tight or None)
                 rows.append(row)
                 o, u, d = row["opensim"], row["ours"], row["coordinate_rms_difference"]
                 print(f"{row['trial']}: {row['frames']} frames ({row['time_range'][0]:.3f}–{row['time_range'][1]:.3f} s), "
@@ -235,6 +268,12 @@ def main(argv: list[str] | None = None) -> int:
                       f"{u['wall_frames_per_second']:.0f} (whole call; "
                       f"{u['wall_frames_per_second'] / o['frames_per_second']:.0f}x), "
                       f"{u['iterations_mean']:.1f} iterations/frame", flush=True)
+                if row["opensim_tight"]:
+                    t = row["opensim_tight"]
+                    print(f"  OpenSim again at accuracy {t['accuracy']:g} (the setup says {row['setup_accuracy']:g}): "
+                          f"marker RMS mean {t['marker_rms_mean_mm']:.3f} mm, {t['frames_per_second']:.1f} frames/s; "
+                          f"coordinates vs ours: worst {t['worst']} {t['worst_value']:.3f}, mean {t['mean']:.3f}; "
+                          f"above 0.5: {t['above_0.5'] or 'none'}", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
     return 0
