@@ -15,7 +15,8 @@ The solver is a box-constrained Levenberg–Marquardt loop in numpy around one c
 returns the weighted residuals and their Jacobian (CasADi's automatic derivatives of the exact
 spline pieces), called through ``Function.buffer()`` on arrays bound once. A frame starts from the
 previous frame's solution extrapolated at constant velocity (clipped into the bounds); the first from
-the model's default pose, as OpenSim's does.
+the model's default pose, as OpenSim's does, after fitting the root joint's coordinates alone to the
+root body's markers (a rigid fit: the pelvis where its markers are, whatever the default pose).
 """
 
 from __future__ import annotations
@@ -41,6 +42,11 @@ __all__ = ["IKResult", "OpenSimIK", "SolverOptions"]
 
 #: Bump when the generated function changes, so cached libraries of the old code are not loaded.
 _CODE_VERSION = "osim-ik-step-1"
+
+#: Initial Marquardt damping μ (relative to diag JᵀJ): cautious from a cold start (the first frame,
+#: where a Gauss–Newton step from the default pose can fling the pelvis into an equivalent
+#: Euler-angle branch), nearly Gauss–Newton from the previous frame's pose.
+_COLD_MU, _WARM_MU = 1e-1, 1e-6
 
 
 @dataclass(frozen=True)
@@ -112,6 +118,7 @@ class OpenSimIK:
         if len(used) < 3:
             raise SpecificationError(f"only {len(used)} of the model's markers have a task with a weight > 0")
         self.marker_names = tuple(m.name for m in used)
+        self._marker_bodies = tuple(m.body for m in used)
         self.weights = np.array([float(marker_weights[m.name]) for m in used])
         dependent = {cc.dependent for cc in model.couplers}
         self.free = [i for i, c in enumerate(model.coordinates) if not c.locked and c.name not in dependent]
@@ -209,12 +216,12 @@ class OpenSimIK:
             self._buffers.append(buf)
             self._slots.append((slot, ev))
 
-    def _solve_frame(self, x0: np.ndarray, max_iterations: int) -> tuple[np.ndarray, int]:
+    def _solve_frame(self, x0: np.ndarray, max_iterations: int, mu0: float = _WARM_MU) -> tuple[np.ndarray, int]:
         """Box-constrained Levenberg–Marquardt from ``x0``; returns ``(x, iterations)``."""
         o = self.options
         (cur, cur_ev), (nxt, nxt_ev) = self._slots
         np.clip(x0, self.lower, self.upper, out=cur[0])
-        self.mu[0] = 1e-6
+        self.mu[0] = mu0
         cur_ev()
         it = 1
         while it < max_iterations:
@@ -275,13 +282,39 @@ class OpenSimIK:
             self.targets[:] = np.where(seen[:, None], data[k], 0.0)
             self.cref[:] = refs[k]
             start = x
-            if k >= 2 and self.options.extrapolate:
+            if k == 0:
+                start, iterations[k] = self._root_first(x, seen)
+            elif k >= 2 and self.options.extrapolate:
                 start = 2.0 * X[k - 1] - X[k - 2]
-            x, iterations[k] = self._solve_frame(start, self.options.first_max_iterations if k == 0
-                                                 else self.options.max_iterations)
+            if k == 0:
+                x, it = self._solve_frame(start, self.options.first_max_iterations, _COLD_MU)
+            else:
+                x, it = self._solve_frame(start, self.options.max_iterations)
+            iterations[k] += it
             X[k] = x
         seconds = time.perf_counter() - t0
         return self._result(np.asarray(times, dtype=float), X, data, iterations, seconds)
+
+    def _root_first(self, x: np.ndarray, seen: np.ndarray) -> tuple[np.ndarray, int]:
+        """The first frame's start: the default pose with the root joint's coordinates fitted to the
+        root body's markers alone (the rest held by bounds pinned at their values), so that the full
+        solve starts with the body where the markers are. Skipped with fewer than 3 root markers."""
+        root = self.model.joints[0]
+        on_root = np.array([m == root.child for m in self._marker_bodies]) & seen
+        columns = [j for j, i in enumerate(self.free) if self.model.coordinates[i].joint == root.name]
+        if on_root.sum() < 3 or not columns:
+            return x, 0
+        sw, lower, upper = self.sw.copy(), self.lower.copy(), self.upper.copy()
+        pinned = np.ones(x.size, dtype=bool)
+        pinned[columns] = False
+        self.sw[~on_root] = 0.0
+        self.sw[on_root] = np.sqrt(1.0 / on_root.sum())
+        self.lower[pinned] = self.upper[pinned] = np.clip(x[pinned], lower[pinned], upper[pinned])
+        try:
+            start, it = self._solve_frame(x, self.options.first_max_iterations, _COLD_MU)
+        finally:
+            self.sw[:], self.lower[:], self.upper[:] = sw, lower, upper
+        return start, it
 
     def _task_values(self, F: int, coordinate_values: Mapping[str, np.ndarray] | None) -> np.ndarray:
         refs = np.zeros((F, len(self.tasks)))
