@@ -77,6 +77,7 @@ def trials(data: Path) -> dict[str, list[Trial]]:
 SCALE_SCRIPT = r"""
 import json, sys, opensim as osim
 osim.Logger.setLevelString("error")
+osim.Logger.removeFileSink()  # no opensim.log in the working folder
 ok = osim.ScaleTool(sys.argv[1]).run()
 print(json.dumps({"ok": bool(ok)}))
 """
@@ -84,6 +85,7 @@ print(json.dumps({"ok": bool(ok)}))
 IK_SCRIPT = r"""
 import json, sys, time, opensim as osim
 osim.Logger.setLevelString("error")
+osim.Logger.removeFileSink()  # no opensim.log in the working folder
 setup, model, trc, start, end, out, accuracy = sys.argv[1:8]
 tool = osim.InverseKinematicsTool(setup)
 osim_model = osim.Model(model)  # the tool keeps a pointer: keep the model alive

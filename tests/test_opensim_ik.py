@@ -213,6 +213,7 @@ def test_gait2354_walk_matches_opensims_own_result(tmp_path):
 LOAD_SCRIPT = r"""
 import json, sys, opensim as osim
 osim.Logger.setLevelString("error")
+osim.Logger.removeFileSink()  # no opensim.log in the working folder
 t = osim.TimeSeriesTable(sys.argv[1])
 s = osim.Storage(sys.argv[1])
 e = osim.TimeSeriesTable(sys.argv[2])

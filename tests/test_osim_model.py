@@ -35,6 +35,7 @@ DATA = Path(__file__).resolve().parent / "data" / "opensim"
 FK_SCRIPT = r"""
 import json, sys, numpy as np, opensim as osim
 osim.Logger.setLevelString("error")
+osim.Logger.removeFileSink()  # no opensim.log in the working folder
 model = osim.Model(sys.argv[1]); state = model.initSystem()
 names = json.loads(sys.argv[3]); poses = np.load(sys.argv[2])
 cs = model.getCoordinateSet()
