@@ -22,7 +22,7 @@ from mocap.osim.kinematics import transform_from_xyz
 from mocap.osim.model import Coordinate, CoordinateCoupler, Joint, Marker, OsimModel
 from mocap.osim.xmltext import Where, child_text, flag, floats, number
 
-__all__ = ["parse_osim", "read_osim"]
+__all__ = ["parse_osim", "read_marker_set", "read_osim"]
 
 
 def read_osim(path: str | Path) -> OsimModel:
@@ -202,3 +202,33 @@ def _topological(joints: list[Joint], bodies: list[str], where: Where) -> list[J
             placed.add(j.child)
             remaining.remove(j)
     return ordered
+
+
+def read_marker_set(path: str | Path) -> list[Marker]:
+    """The markers of a marker-set file (OpenSim's ``<MarkerSet>`` document, 3.x ``<body>`` or 4.x
+    ``<socket_parent_frame>/bodyset/NAME</socket_parent_frame>``; locations in the body's frame)."""
+    where = Where(path)
+    try:
+        root = ET.fromstring(Path(path).read_bytes())
+    except OSError as exc:
+        raise FormatError(path, None, f"cannot read the file: {exc.strerror or exc}") from None
+    except ET.ParseError as exc:
+        raise FormatError(path, f"line {exc.position[0]}", f"not well-formed XML: {exc}") from None
+    ms = root if root.tag == "MarkerSet" else root.find("MarkerSet")
+    if ms is None:
+        raise where.error(f"no <MarkerSet> element (the root is <{root.tag}>)")
+    out = []
+    for m in ms.findall("objects/Marker"):
+        here = where.inside(m)
+        body = child_text(m, "body", here, "")
+        if not body:
+            frame = child_text(m, "socket_parent_frame", here)
+            parts = frame.strip("/").split("/")
+            if len(parts) == 2 and parts[0] == "bodyset":
+                body = parts[1]
+            elif parts == ["ground"]:
+                body = "ground"
+            else:
+                raise here.error(f"marker frame {frame!r}: only bodies (/bodyset/NAME) are supported here")
+        out.append(Marker(m.get("name") or "", body, floats(m, "location", here, 3), flag(m, "fixed", here, False)))
+    return out

@@ -17,7 +17,7 @@ from pathlib import Path
 from mocap.errors import FormatError
 from mocap.osim.xmltext import Where, child_text, flag, floats
 
-__all__ = ["VALUE_TYPES", "CoordinateTask", "IKSetup", "parse_ik_setup", "read_ik_setup"]
+__all__ = ["VALUE_TYPES", "CoordinateTask", "IKSetup", "parse_ik_setup", "read_ik_setup", "read_tasks", "setup_file"]
 
 #: ``value_type`` of a coordinate task: the model's default value, the task's own ``value``, or the
 #: coordinate file's value at each time.
@@ -67,11 +67,33 @@ def read_ik_setup(path: str | Path) -> IKSetup:
     return parse_ik_setup(data, source=path)
 
 
-def _file(element: ET.Element, tag: str, where: Where, folder: Path) -> Path | None:
+def setup_file(element: ET.Element, tag: str, where: Where, folder: Path) -> Path | None:
     text = child_text(element, tag, where, "")
     if not text or text == "Unassigned":
         return None
     return (folder / text).resolve() if not Path(text).is_absolute() else Path(text)
+
+
+def read_tasks(objects: ET.Element | None, where: Where) -> tuple[dict[str, float], list[CoordinateTask]]:
+    """The marker weights and coordinate tasks of an ``IKTaskSet``'s ``<objects>`` (those that apply)."""
+    weights: dict[str, float] = {}
+    coords: list[CoordinateTask] = []
+    for task in [] if objects is None else list(objects):
+        th = where.inside(task)
+        name = task.get("name") or ""
+        if not flag(task, "apply", th, True):
+            continue
+        weight = float(floats(task, "weight", th, 1, [1.0])[0])
+        if task.tag == "IKMarkerTask":
+            weights[name] = weight
+        elif task.tag == "IKCoordinateTask":
+            value_type = child_text(task, "value_type", th, "default_value")
+            if value_type not in VALUE_TYPES:
+                raise th.error(f"value_type {value_type!r}; expected one of {', '.join(VALUE_TYPES)}")
+            coords.append(CoordinateTask(name, weight, value_type, float(floats(task, "value", th, 1, [0.0])[0])))
+        else:
+            raise th.error(f"unsupported task <{task.tag}>; expected IKMarkerTask or IKCoordinateTask")
+    return weights, coords
 
 
 def parse_ik_setup(data: bytes, *, source: str | Path | None = None) -> IKSetup:
@@ -88,35 +110,18 @@ def parse_ik_setup(data: bytes, *, source: str | Path | None = None) -> IKSetup:
         raise where.error(f"no <InverseKinematicsTool> element (the root is <{root.tag}>)")
     here = where.inside(tool)
     folder = Path(source).resolve().parent if source is not None else Path.cwd()
-    tasks = tool.find("IKTaskSet/objects")
-    weights: dict[str, float] = {}
-    coords: list[CoordinateTask] = []
-    for task in [] if tasks is None else list(tasks):
-        th = here.inside(task)
-        name = task.get("name") or ""
-        if not flag(task, "apply", th, True):
-            continue
-        weight = float(floats(task, "weight", th, 1, [1.0])[0])
-        if task.tag == "IKMarkerTask":
-            weights[name] = weight
-        elif task.tag == "IKCoordinateTask":
-            value_type = child_text(task, "value_type", th, "default_value")
-            if value_type not in VALUE_TYPES:
-                raise th.error(f"value_type {value_type!r}; expected one of {', '.join(VALUE_TYPES)}")
-            coords.append(CoordinateTask(name, weight, value_type, float(floats(task, "value", th, 1, [0.0])[0])))
-        else:
-            raise th.error(f"unsupported task <{task.tag}>; expected IKMarkerTask or IKCoordinateTask")
+    weights, coords = read_tasks(tool.find("IKTaskSet/objects"), here)
     rng = floats(tool, "time_range", here, None, [])
     if rng.size not in (0, 2):
         raise here.error(f"<time_range> must hold two numbers, found {rng.size}")
     cw = floats(tool, "constraint_weight", here, 1, [math.inf])[0]
-    results = _file(tool, "results_directory", here, folder)
-    return IKSetup(model_file=_file(tool, "model_file", here, folder),
-                   marker_file=_file(tool, "marker_file", here, folder), marker_weights=weights,
+    results = setup_file(tool, "results_directory", here, folder)
+    return IKSetup(model_file=setup_file(tool, "model_file", here, folder),
+                   marker_file=setup_file(tool, "marker_file", here, folder), marker_weights=weights,
                    coordinate_tasks=tuple(coords),
                    time_range=None if rng.size == 0 else (float(rng[0]), float(rng[1])),
                    constraint_weight=float(cw), accuracy=float(floats(tool, "accuracy", here, 1, [1e-5])[0]),
-                   coordinate_file=_file(tool, "coordinate_file", here, folder),
-                   output_motion_file=_file(tool, "output_motion_file", here, folder),
+                   coordinate_file=setup_file(tool, "coordinate_file", here, folder),
+                   output_motion_file=setup_file(tool, "output_motion_file", here, folder),
                    results_directory=results, name=tool.get("name") or "",
                    path=None if source is None else Path(source))
