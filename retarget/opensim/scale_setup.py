@@ -106,7 +106,12 @@ def parse_scale_setup(data: bytes, *, source: str | Path | None = None) -> Scale
     scaler = tool.find("ModelScaler")
     placer = tool.find("MarkerPlacer")
     mh = here.inside("ModelScaler")
-    measurements, manual, order, marker_file, rng, out_model = [], {}, (), None, None, None
+    measurements: list[Measurement] = []
+    manual: dict[str, np.ndarray] = {}
+    order: tuple[str, ...] = ()
+    marker_file: Path | None = None
+    rng: tuple[float, float] | None = None
+    out_model: Path | None = None
     if scaler is not None and flag(scaler, "apply", mh, True):
         order = tuple(child_text(scaler, "scaling_order", mh, "measurements").split())
         measurements = _measurements(scaler, mh)
@@ -116,7 +121,11 @@ def parse_scale_setup(data: bytes, *, source: str | Path | None = None) -> Scale
                 manual[child_text(s, "segment", sh)] = floats(s, "scales", sh, 3)
         marker_file = setup_file(scaler, "marker_file", mh, folder)
         rng = _range(scaler, mh)
-    weights, tasks, p_file, p_range, p_apply = {}, [], None, None, False
+    weights: dict[str, float] = {}
+    tasks: list[CoordinateTask] = []
+    p_file: Path | None = None
+    p_range: tuple[float, float] | None = None
+    p_apply = False
     if placer is not None:
         ph = here.inside("MarkerPlacer")
         p_apply = flag(placer, "apply", ph, True)
