@@ -231,3 +231,11 @@ def test_opensim_reads_our_mot_and_sto(tmp_path, gait):
     assert info["rows"] == info["storage_rows"] == info["error_rows"] == len(result.times)
     assert info["labels"] == list(gait.coordinate_names) and info["in_degrees"]
     assert info["error_labels"] == ["total_squared_error", "marker_error_RMS", "marker_error_max"]
+
+
+@pytest.mark.parametrize("package", ["mocap.osim", "retarget.opensim"])
+def test_all_names_exist(package):
+    import importlib
+
+    mod = importlib.import_module(package)
+    assert mod.__all__ and not [n for n in mod.__all__ if not hasattr(mod, n)]

@@ -12,6 +12,8 @@ from retarget.opensim.output import (
     write_marker_errors,
     write_motion,
 )
+from retarget.opensim.scale import ScaleResult, scale_opensim
+from retarget.opensim.scale_setup import ScaleSetup, read_scale_setup
 from retarget.opensim.setup import (
     CoordinateTask,
     IKSetup,
@@ -30,6 +32,8 @@ __all__ = [
     "IKResult",
     "IKSetup",
     "OpenSimIK",
+    "ScaleResult",
+    "ScaleSetup",
     "SolverOptions",
     "coordinate_table",
     "errors_path_for",
@@ -41,7 +45,9 @@ __all__ = [
     "parse_ik_setup",
     "piecewise_sx",
     "read_ik_setup",
+    "read_scale_setup",
     "report",
+    "scale_opensim",
     "select_times",
     "write_marker_errors",
     "write_motion",
