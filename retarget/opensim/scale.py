@@ -8,8 +8,13 @@ Steps, as OpenSim's: (1) the generic model, its markers replaced by the setup's 
 model's default pose, applied to its bodies' axes; the manual scale set, in the setup's scaling order;
 (3) the scaled model (:func:`mocap.osim.scaling.scale_model`); (4) the marker placer: IK of the
 static pose (the placer's tasks, on the markers averaged over its time range), then every marker
-that is not ``fixed`` and was seen moves to where the trial saw it, in its body's frame; the
-coordinates' default values become the static pose. Masses and inertias are not scaled.
+that is not ``fixed`` and was seen moves to where the trial saw it, in its body's frame (the
+coordinates' default values stay the generic model's, as OpenSim leaves them). Masses and inertias
+are not scaled.
+
+The static pose is solved to this project's tolerance, which can be tighter than OpenSim's marker
+placer (on the Rajagopal static trial its pose has a 12 % lower IK cost), so the placed markers
+differ from OpenSim's by millimetres where the static fit is loose (forearms, knees).
 """
 
 from __future__ import annotations
@@ -35,8 +40,8 @@ __all__ = ["ScaleResult", "place_markers", "scale_factors", "scale_opensim"]
 
 @dataclasses.dataclass(frozen=True)
 class ScaleResult:
-    """factors: body -> (3,); model: scaled, markers placed; static_q: (C,) the static pose;
-    marker_rms: metres, of the placed model on the static pose before the markers moved."""
+    """factors: body -> (3,); model: scaled, markers placed; static_q: (C,) the static pose (None
+    without a marker placer); marker_rms: metres, on the static pose before the markers moved."""
 
     factors: dict[str, np.ndarray]
     model: OsimModel
@@ -101,7 +106,7 @@ def scale_factors(model: OsimModel, setup: ScaleSetup, trial: dict[str, np.ndarr
 def place_markers(model: OsimModel, trial: dict[str, np.ndarray], weights: dict[str, float], tasks,
                   options: SolverOptions | None = None) -> tuple[OsimModel, np.ndarray, float]:
     """IK of the static pose, then every unfixed marker seen moves onto the trial's position.
-    Returns (model with placed markers and the static pose as defaults, q (C,), marker RMS before)."""
+    Returns (model with placed markers, the static pose q (C,), marker RMS before the move)."""
     names = tuple(trial)
     positions = np.array([trial[n] for n in names])[None]
     result = OpenSimIK(model, weights, tasks, options=options).solve(names, positions, np.zeros(1))
@@ -115,9 +120,7 @@ def place_markers(model: OsimModel, trial: dict[str, np.ndarray], weights: dict[
             continue
         Tb = T[index[m.body]]
         moved.append(Marker(m.name, m.body, Tb[:3, :3].T @ (trial[m.name] - Tb[:3, 3]), m.fixed))
-    coords = [dataclasses.replace(c, default=float(v)) for c, v in zip(model.coordinates, q)]
-    placed = dataclasses.replace(model, markers=tuple(moved), coordinates=tuple(coords))
-    return placed, q, float(result.rms[0])
+    return dataclasses.replace(model, markers=tuple(moved)), q, float(result.rms[0])
 
 
 def scale_opensim(setup: str | Path | ScaleSetup, *, model: str | Path | None = None,
@@ -146,6 +149,6 @@ def scale_opensim(setup: str | Path | ScaleSetup, *, model: str | Path | None = 
         trial = _mean_positions(placer_file, s.placer_time_range)
         scaled, q, rms = place_markers(scaled, trial, s.placer_weights, s.placer_tasks, options)
     if output is not None:
-        defaults = None if q is None else dict(zip(scaled.coordinate_names, q))
-        write_scaled_osim(model_path, output, factors, markers=scaled.markers, defaults=defaults)
+        # the coordinates' defaults stay the generic model's, as in OpenSim's output
+        write_scaled_osim(model_path, output, factors, markers=scaled.markers)
     return ScaleResult(factors, scaled, q, rms)
