@@ -21,7 +21,10 @@ the optimum; it is run a second time at ``--tight`` to compare the optimum itsel
 The setups' time ranges are clipped to the frames the trials hold (the generic gait2392 setup's
 0.5–4 s misses walks 02 and 03 entirely: those are solved whole).
 
-    python bench/opensim_compare_model.py [--trials gait2354,gait2392,rajagopal] [--json OUT.json]
+Then the Scale tools on gait2354's and Rajagopal's Scale setups: the factors against OpenSim's, and
+the static trial's IK marker RMS (the marker placer's tasks; our solver) with each tool's scaled model.
+
+    python bench/opensim_compare_model.py [--trials gait2354,gait2392,rajagopal] [--no-scaling] [--json OUT.json]
 """
 
 from __future__ import annotations
@@ -112,6 +115,19 @@ def run_script(script: str, *args: str) -> dict:
     return json.loads(lines[-1])
 
 
+SCALE_COMPARE_SCRIPT = r"""
+import json, sys, time, opensim as osim
+osim.Logger.setLevelString("error")
+osim.Logger.removeFileSink()
+tool = osim.ScaleTool(sys.argv[1])
+tool.getModelScaler().setOutputScaleFileName("opensim_scales.xml")
+tool.getMarkerPlacer().setOutputModelFileName("opensim_scaled.osim")
+t0 = time.perf_counter()
+ok = tool.run()
+print(json.dumps({"ok": bool(ok), "seconds": time.perf_counter() - t0}))
+"""
+
+
 def opensim_importable() -> bool:
     proc = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True, check=False)
     return proc.returncode == 0
@@ -140,6 +156,64 @@ def run_opensim(model: Path, setup: Path, trc: Path, time_range: tuple[float, fl
         raise RuntimeError(f"OpenSim's IK failed on {trc.name}")
     errors = sorted(out.glob("*_ik_marker_errors.sto"))
     return {"mot": out / "opensim_ik.mot", "errors": errors[0], "seconds": res["seconds"]}
+
+
+def scale_setups(data: Path, work: Path) -> list[tuple[str, Path, tuple[Path, Path]]]:
+    """The two Scale setups, copied with their files into the folder layouts they name."""
+    g = work / "scale_gait2354"
+    g.mkdir(parents=True, exist_ok=True)
+    for n in ("subject01_Setup_Scale.xml", "gait2354_simbody.osim", "gait2354_Scale_MarkerSet.xml",
+              "subject01_static.trc"):
+        shutil.copy(data / "opensim" / n, g / n)
+    r = work / "scale_rajagopal"
+    src = data / "opensim_more" / "rajagopal_run"
+    for sub in ("Scale", "ExpData"):
+        (r / sub).mkdir(parents=True, exist_ok=True)
+    shutil.copy(src / "Rajagopal2016.osim", r / "generic_unscaled.osim")
+    shutil.copy(src / "static_run.trc", r / "ExpData" / "static_run.trc")
+    shutil.copy(src / "scale_setup_run.xml", r / "Scale" / "scale_setup_run.xml")
+    m = data / "opensim_more" / "rajagopal_run"
+    return [("gait2354 subject01 static", g / "subject01_Setup_Scale.xml",
+             (data / "opensim" / "subject01_walk1.trc", data / "opensim" / "subject01_Setup_IK.xml")),
+            ("Rajagopal2016 run static", r / "Scale" / "scale_setup_run.xml",
+             (m / "motion_capture_run.trc", m / "ik_setup_run.xml"))]
+
+
+def compare_scaling(name: str, setup_path: Path, motion: tuple[Path, Path]) -> dict:
+    """OpenSim's ScaleTool and ours on one Scale setup: the factors, the static trial's IK marker RMS
+    with each scaled model (the marker placer's tasks), and the motion trial's mean marker RMS with
+    each (its IK setup) — our solver for all, so only the models differ."""
+    import xml.etree.ElementTree as ET
+
+    from retarget.opensim import OpenSimIK, read_scale_setup, scale_opensim
+    from retarget.opensim.scale import _mean_positions
+
+    res = run_script(SCALE_COMPARE_SCRIPT, str(setup_path))
+    folder = setup_path.parent
+    t0 = time.perf_counter()
+    ours = scale_opensim(setup_path, output=folder / "ours_scaled.osim")
+    seconds = time.perf_counter() - t0
+    applied = {sc.findtext("segment").strip(): np.array(sc.findtext("scales").split(), dtype=float)
+               for sc in ET.parse(folder / "opensim_scales.xml").getroot().iter("Scale")}
+    rel = max(float(np.max(np.abs(f / applied[b] - 1))) for b, f in ours.factors.items())
+    setup = read_scale_setup(setup_path)
+    trial = _mean_positions(setup.placer_marker_file or setup.marker_file, setup.placer_time_range)
+    names = tuple(trial)
+    X = np.array([trial[n] for n in names])[None]
+
+    def static_rms(path: Path) -> float:
+        ik = OpenSimIK(read_osim(path), setup.placer_weights, setup.placer_tasks)
+        return float(ik.solve(names, X, np.zeros(1)).rms[0]) * 1e3
+
+    walk = {}
+    for key, path in (("opensim_model", folder / "opensim_scaled.osim"), ("our_model", folder / "ours_scaled.osim")):
+        result, _ = fit_opensim(motion[0], model=path, setup=motion[1])
+        walk[key] = float(np.mean(result.rms)) * 1e3
+    return {"trial": name, "bodies_scaled": len(ours.factors), "factor_max_relative_difference": rel,
+            "motion_marker_rms_mean_mm": walk, "motion": motion[0].name,
+            "static_marker_rms_mm": {"opensim_model": static_rms(folder / "opensim_scaled.osim"),
+                                     "our_model": static_rms(folder / "ours_scaled.osim")},
+            "seconds": {"opensim": res["seconds"], "ours": seconds}}
 
 
 def _sto_columns(path: Path) -> dict[str, np.ndarray]:
@@ -240,6 +314,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--data", type=Path, default=DATA)
     ap.add_argument("--trials", default="gait2354,gait2392,rajagopal")
     ap.add_argument("--json", type=Path)
+    ap.add_argument("--no-scaling", action="store_true", help="skip the comparison of the Scale tools")
     ap.add_argument("--tight", type=float, default=1e-7,
                     help="where a setup's accuracy is looser, run OpenSim again at this accuracy (0: never)")
     args = ap.parse_args(argv)
@@ -276,6 +351,17 @@ def main(argv: list[str] | None = None) -> int:
                           f"marker RMS mean {t['marker_rms_mean_mm']:.3f} mm, {t['frames_per_second']:.1f} frames/s; "
                           f"coordinates vs ours: worst {t['worst']} {t['worst_value']:.3f}, mean {t['mean']:.3f}; "
                           f"above 0.5: {t['above_0.5'] or 'none'}", flush=True)
+        if not args.no_scaling:
+            for name, setup_path, motion in scale_setups(args.data, work):
+                row = compare_scaling(name, setup_path, motion)
+                rows.append(row)
+                r = row["static_marker_rms_mm"]
+                print(f"{name} (scaling): {row['bodies_scaled']} bodies, factors within "
+                      f"{row['factor_max_relative_difference']:.1e} (relative) of OpenSim's; static-trial IK marker "
+                      f"RMS with OpenSim's scaled model {r['opensim_model']:.3f} mm, with ours {r['our_model']:.3f} mm; "
+                      f"{row['seconds']['opensim']:.2f} s vs {row['seconds']['ours']:.2f} s; {row['motion']} mean "
+                      f"marker RMS with OpenSim's model {row['motion_marker_rms_mean_mm']['opensim_model']:.3f} mm, "
+                      f"with ours {row['motion_marker_rms_mean_mm']['our_model']:.3f} mm", flush=True)
     if args.json:
         args.json.write_text(json.dumps(rows, indent=2))
     return 0
