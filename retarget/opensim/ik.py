@@ -41,7 +41,7 @@ from retarget.opensim.symbolic import full_coordinates_sx, model_sx
 __all__ = ["IKResult", "OpenSimIK", "SolverOptions"]
 
 #: Bump when the generated function changes, so cached libraries of the old code are not loaded.
-_CODE_VERSION = "osim-ik-step-1"
+_CODE_VERSION = "osim-ik-step-2"
 
 #: Initial Marquardt damping μ (relative to diag JᵀJ): cautious from a cold start (the first frame,
 #: where a Gauss–Newton step from the default pose can fling the pelvis into an equivalent
@@ -193,8 +193,12 @@ class OpenSimIK:
         dx = ca.solve(A, -free * g, "ldl")
         x_trial = ca.fmin(ca.fmax(X + dx, lo), hi)
         cost = ca.dot(rr, rr)
-        return ca.Function("osim_ik_step", [*ins, mu, lo, hi], [cost, x_trial],
-                           ["x", "fixed", "targets", "sw", "cref", "csw", "mu", "lo", "hi"], ["cost", "x_trial"])
+        d = x_trial - X
+        Jd = JJ @ d
+        predicted = -(2 * ca.dot(rr, Jd) + ca.dot(Jd, Jd))  # the Gauss–Newton model's decrease of the cost
+        return ca.Function("osim_ik_step", [*ins, mu, lo, hi], [cost, x_trial, predicted],
+                           ["x", "fixed", "targets", "sw", "cref", "csw", "mu", "lo", "hi"],
+                           ["cost", "x_trial", "predicted"])
 
     def _bind(self) -> None:
         D, M, K = len(self.free), len(self.marker_names), len(self.tasks)
@@ -206,13 +210,14 @@ class OpenSimIK:
         self._buffers = []  # keep the buffers (which hold raw pointers into the arrays) alive
         self._slots = []
         for _ in range(2):  # two points take turns: the current one and the trial
-            slot = (np.zeros(D), np.zeros(1), np.zeros(D))  # x, cost(x), trial point from x
+            slot = (np.zeros(D), np.zeros(1), np.zeros(D), np.zeros(1))  # x, cost(x), trial from x, its predicted decrease
             buf, ev = self._function.buffer()
             for i, arr in enumerate([slot[0], self.fixed, self.targets, self.sw, self.cref, self.csw, self.mu,
                                      self.lower, self.upper]):
                 buf.set_arg(i, memoryview(arr))  # type: ignore[call-arg]  # CasADi's stub wants a byte size
             buf.set_res(0, memoryview(slot[1]))  # type: ignore[call-arg, arg-type]
             buf.set_res(1, memoryview(slot[2]))  # type: ignore[call-arg, arg-type]
+            buf.set_res(2, memoryview(slot[3]))  # type: ignore[call-arg, arg-type]
             self._buffers.append(buf)
             self._slots.append((slot, ev))
 
@@ -225,6 +230,8 @@ class OpenSimIK:
         cur_ev()
         it = 1
         while it < max_iterations:
+            if 0.0 <= cur[3][0] <= o.tolerance * cur[1][0]:
+                break  # the model predicts no worthwhile decrease: converged without evaluating the trial
             nxt[0][:] = cur[2]
             nxt_ev()  # the cost at the trial point, and the trial point from there
             it += 1
