@@ -239,3 +239,36 @@ def test_all_names_exist(package):
 
     mod = importlib.import_module(package)
     assert mod.__all__ and not [n for n in mod.__all__ if not hasattr(mod, n)]
+
+
+def test_coordinate_tasks_from_a_file(gait, tmp_path):
+    """A from_file task pulls its coordinate toward the file's values (interpolated at the trial's times)."""
+    import textwrap
+
+    from retarget.opensim import CoordinateTask, IKSetup
+    from retarget.opensim.fit import coordinate_file_values
+
+    (tmp_path / "c.mot").write_text(textwrap.dedent("""\
+        Coordinates
+        version=1
+        nRows=2
+        nColumns=2
+        inDegrees=yes
+        endheader
+        time\tmtp_angle_r
+        0\t0
+        1\t20
+        """))
+    values = coordinate_file_values(gait, tmp_path / "c.mot", np.array([0.0, 0.5]))
+    np.testing.assert_allclose(values["mtp_angle_r"], np.radians([0.0, 10.0]))
+    Q = _synthetic(gait, 2, np.random.default_rng(4))
+    X = marker_positions(gait, Q)
+    # the toe's markers hidden: only the task decides mtp_angle_r
+    names = [n for n in gait.marker_names if "Toe" not in n]
+    cols = [gait.marker_names.index(n) for n in names]
+    setup = IKSetup(model_file=None, marker_file=None, marker_weights={n: 1.0 for n in names},
+                    coordinate_tasks=(CoordinateTask("mtp_angle_r", 10.0, "from_file"),),
+                    coordinate_file=tmp_path / "c.mot")
+    ik = OpenSimIK(gait, setup.marker_weights, setup.coordinate_tasks, options=SolverOptions(compile=False))
+    result = ik.solve(names, X[:, cols], np.array([0.0, 0.5]), values)
+    np.testing.assert_allclose(result.q[:, gait.coordinate_index("mtp_angle_r")], np.radians([0.0, 10.0]), atol=1e-6)

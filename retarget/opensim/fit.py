@@ -22,7 +22,7 @@ from retarget.opensim.ik import IKResult, OpenSimIK, SolverOptions
 from retarget.opensim.output import write_marker_errors, write_motion
 from retarget.opensim.setup import IKSetup, read_ik_setup
 
-__all__ = ["errors_path_for", "fit_opensim", "report", "select_times"]
+__all__ = ["coordinate_file_values", "errors_path_for", "fit_opensim", "report", "select_times"]
 
 
 def select_times(times: np.ndarray, time_range: tuple[float, float] | None) -> np.ndarray:
@@ -83,11 +83,26 @@ def fit_opensim(trial: str | Path | Trajectories | None = None, *, model: str | 
     weights = dict(s.marker_weights) if s is not None else {n: 1.0 for n in data.names}
     tasks = s.coordinate_tasks if s is not None else ()
     ik = OpenSimIK(m, weights, tasks, options=options, log=log)
-    result = ik.solve(data.names, positions[keep], times[keep])
+    values = None
+    if s is not None and s.coordinate_file is not None and any(t.value_type == "from_file" for t in tasks):
+        values = coordinate_file_values(m, s.coordinate_file, times[keep])
+    result = ik.solve(data.names, positions[keep], times[keep], values)
     if output is not None:
         write_motion(m, result, output)
         write_marker_errors(result, errors_output or errors_path_for(output))
     return result, report(m, result, ik)
+
+
+def coordinate_file_values(model: OsimModel, path: str | Path, times: np.ndarray) -> dict[str, np.ndarray]:
+    """A coordinate file's values (``.mot``/``.sto``; radians, metres) at ``times``, linearly
+    interpolated, for coordinate tasks whose ``value_type`` is ``from_file``."""
+    from mocap.io import mot
+
+    translational = [c.name for c in model.coordinates if c.motion_type != "rotational"]
+    table = mot.read(path)
+    present = [n for n in translational if n in table.names]
+    table = mot.read(path, translations=present)
+    return {n: np.interp(times, table.times, table.column(n)) for n in table.names}
 
 
 def report(model: OsimModel, result: IKResult, ik: OpenSimIK) -> dict:
