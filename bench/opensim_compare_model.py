@@ -108,7 +108,8 @@ print(json.dumps({"ok": bool(ok), "seconds": time.perf_counter() - t0}))
 
 
 def run_script(script: str, *args: str) -> dict:
-    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, check=False)
+    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, check=False,
+                          cwd=tempfile.gettempdir())  # importing opensim creates opensim.log in the cwd
     lines = [line for line in proc.stdout.splitlines() if line.startswith("{")]
     if proc.returncode != 0 or not lines:
         raise RuntimeError(f"OpenSim failed: {proc.stderr.strip()[-2000:]}")
@@ -129,7 +130,8 @@ print(json.dumps({"ok": bool(ok), "seconds": time.perf_counter() - t0}))
 
 
 def opensim_importable() -> bool:
-    proc = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True, check=False)
+    proc = subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True, check=False,
+                          cwd=tempfile.gettempdir())
     return proc.returncode == 0
 
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+import tempfile
 from pathlib import Path
 
 import numpy as np
@@ -21,7 +22,8 @@ def shared_data() -> Path | None:
 
 
 def _opensim_importable() -> bool:
-    return subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True, check=False).returncode == 0
+    return subprocess.run([sys.executable, "-c", "import opensim"], capture_output=True, check=False,
+                          cwd=tempfile.gettempdir()).returncode == 0
 
 
 HAS_OPENSIM = _opensim_importable()
@@ -31,7 +33,8 @@ needs_opensim = pytest.mark.skipif(not HAS_OPENSIM, reason="the opensim package 
 def run_opensim_script(script: str, *args: str) -> str:
     """Run ``script`` with OpenSim in a child process (its bundled CasADi cannot share a process with
     the project's); its standard output."""
-    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, check=False)
+    proc = subprocess.run([sys.executable, "-c", script, *args], capture_output=True, text=True, check=False,
+                          cwd=tempfile.gettempdir())  # importing opensim creates opensim.log in the cwd
     assert proc.returncode == 0, proc.stderr[-3000:]
     return proc.stdout
 

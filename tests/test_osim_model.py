@@ -60,7 +60,7 @@ print(json.dumps(out))
 def opensim_fk(path: Path, names: list[str], poses: np.ndarray, tmp: Path) -> dict:
     np.save(tmp / "poses.npy", poses)
     proc = subprocess.run([sys.executable, "-c", FK_SCRIPT, str(path), str(tmp / "poses.npy"), json.dumps(names)],
-                          capture_output=True, text=True, check=False)
+                          capture_output=True, text=True, check=False, cwd=tmp)
     assert proc.returncode == 0, proc.stderr[-3000:]
     return json.loads([line for line in proc.stdout.splitlines() if line.startswith("{")][-1])
 
