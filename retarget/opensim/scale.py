@@ -109,6 +109,8 @@ def place_markers(model: OsimModel, trial: dict[str, np.ndarray], weights: dict[
     Returns (model with placed markers, the static pose q (C,), marker RMS before the move)."""
     names = tuple(trial)
     positions = np.array([trial[n] for n in names])[None]
+    # one frame: CasADi's virtual machine beats compiling a library for this scaled model (~10 s)
+    options = options or SolverOptions(compile=False)
     result = OpenSimIK(model, weights, tasks, options=options).solve(names, positions, np.zeros(1))
     q = result.q[0]
     T = body_transforms(model, q)
