@@ -10,8 +10,9 @@ forward kinematics from its ``.mot`` as a check that both solve the same problem
 difference of every coordinate from OpenSim's ``.mot`` (degrees, or mm for translations; the worst
 coordinate and the mean; coupled coordinates in mrad), entries of clamped coordinates outside their
 ranges, and frames per
-second: OpenSim's tool run, our per-frame solves and our whole call (reading, building — the
-compiled library cached — solving and writing).
+second: OpenSim's tool run against our per-frame solves, and OpenSim's model loading and tool run
+against our whole call (reading the model and the trial, building — the compiled library cached —
+solving and writing).
 
 Trials: gait2354 subject01 walk (``../shared/data/opensim``), the three gait2392 subject01 free
 walks and the Rajagopal 2016 running trial (``../shared/data/opensim_more``; its scaled model is made
@@ -90,6 +91,7 @@ import json, sys, time, opensim as osim
 osim.Logger.setLevelString("error")
 osim.Logger.removeFileSink()  # no opensim.log in the working folder
 setup, model, trc, start, end, out, accuracy = sys.argv[1:8]
+t_load = time.perf_counter()
 tool = osim.InverseKinematicsTool(setup)
 osim_model = osim.Model(model)  # the tool keeps a pointer: keep the model alive
 tool.setModel(osim_model)
@@ -103,7 +105,8 @@ if accuracy != "setup":
     tool.set_accuracy(float(accuracy))
 t0 = time.perf_counter()
 ok = tool.run()
-print(json.dumps({"ok": bool(ok), "seconds": time.perf_counter() - t0}))
+t1 = time.perf_counter()
+print(json.dumps({"ok": bool(ok), "seconds": t1 - t0, "seconds_with_loading": t1 - t_load}))
 """
 
 
@@ -157,7 +160,8 @@ def run_opensim(model: Path, setup: Path, trc: Path, time_range: tuple[float, fl
     if not res["ok"]:
         raise RuntimeError(f"OpenSim's IK failed on {trc.name}")
     errors = sorted(out.glob("*_ik_marker_errors.sto"))
-    return {"mot": out / "opensim_ik.mot", "errors": errors[0], "seconds": res["seconds"]}
+    return {"mot": out / "opensim_ik.mot", "errors": errors[0], "seconds": res["seconds"],
+            "seconds_with_loading": res["seconds_with_loading"]}
 
 
 def scale_setups(data: Path, work: Path) -> list[tuple[str, Path, tuple[Path, Path]]]:
@@ -295,7 +299,8 @@ def compare(trial: Trial, model_path: Path, work: Path, tight: float | None = No
                     "marker_rms_max_mm": float(np.max(os_err["marker_error_RMS"]) * 1e3),
                     "marker_rms_mean_mm_our_fk": float(np.mean(rms_os_ours_fk) * 1e3),
                     "outside_range": outside(q_os), "seconds": os_run["seconds"],
-                    "frames_per_second": n / os_run["seconds"]},
+                    "frames_per_second": n / os_run["seconds"],
+                    "wall_frames_per_second": n / os_run["seconds_with_loading"]},
         "ours": {"marker_rms_mean_mm": float(np.mean(result.rms) * 1e3),
                  "marker_rms_max_mm": float(np.max(result.rms) * 1e3),
                  "outside_range": outside(result.q), "solve_seconds": result.seconds,
@@ -345,8 +350,9 @@ def main(argv: list[str] | None = None) -> int:
                       f"ours {u['outside_range']}\n"
                       f"  frames/s: OpenSim {o['frames_per_second']:.1f}, ours {u['frames_per_second']:.0f} "
                       f"(solve; {u['frames_per_second'] / o['frames_per_second']:.0f}x), "
-                      f"{u['wall_frames_per_second']:.0f} (whole call; "
-                      f"{u['wall_frames_per_second'] / o['frames_per_second']:.0f}x), "
+                      f"{u['wall_frames_per_second']:.0f} (whole call: reading the model and trial, writing; "
+                      f"{u['wall_frames_per_second'] / o['wall_frames_per_second']:.0f}x OpenSim's "
+                      f"{o['wall_frames_per_second']:.1f} with its model loading), "
                       f"{u['iterations_mean']:.1f} iterations/frame", flush=True)
                 if row["opensim_tight"]:
                     t = row["opensim_tight"]
