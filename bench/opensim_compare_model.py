@@ -48,7 +48,7 @@ sys.path.insert(0, str(ROOT))
 from mocap.io import mot
 from mocap.osim import marker_positions, read_osim
 from mocap.osim.marker_data import read_marker_data
-from retarget.opensim import fit_opensim, read_ik_setup, select_times
+from retarget.opensim import SolverOptions, fit_opensim, read_ik_setup, select_times
 
 #: ../shared/data beside the repository (or beside the folder of its worktrees)
 DATA = next((b / "shared" / "data" for b in (ROOT.parent, ROOT.parent.parent) if (b / "shared" / "data").is_dir()),
@@ -255,10 +255,11 @@ def compare(trial: Trial, model_path: Path, work: Path, tight: float | None = No
     out.mkdir(parents=True, exist_ok=True)
     os_run = run_opensim(model_path, trial.setup, trial.trc, time_range, out)
 
-    fit_opensim(trial.trc, model=model, setup=setup, time_range=time_range)  # compile once (cached after)
+    compiled = SolverOptions(compile=True)  # the compiled library (a short trial alone would use the VM)
+    fit_opensim(trial.trc, model=model, setup=setup, time_range=time_range, options=compiled)  # compile once
     t0 = time.perf_counter()
     result, rep = fit_opensim(trial.trc, model=model_path, setup=trial.setup, time_range=time_range,
-                              output=out / "ours_ik.mot")
+                              output=out / "ours_ik.mot", options=compiled)
     wall = time.perf_counter() - t0
 
     rotational = model.is_rotational

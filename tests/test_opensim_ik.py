@@ -272,3 +272,18 @@ def test_coordinate_tasks_from_a_file(gait, tmp_path):
     ik = OpenSimIK(gait, setup.marker_weights, setup.coordinate_tasks, options=SolverOptions(compile=False))
     result = ik.solve(names, X[:, cols], np.array([0.0, 0.5]), values)
     np.testing.assert_allclose(result.q[:, gait.coordinate_index("mtp_angle_r")], np.radians([0.0, 10.0]), atol=1e-6)
+
+
+def test_a_short_trial_of_a_new_model_runs_on_the_virtual_machine(monkeypatch, tmp_path, gait):
+    """compile=None: no library is compiled for a short trial (the ~10 s would not pay off); a cached
+    one is used when there is one; compile=True compiles."""
+    monkeypatch.setenv("MOCAP_RETARGET_CACHE", str(tmp_path))
+    weights = {m.name: 1.0 for m in gait.markers}
+    assert not OpenSimIK(gait, weights, frames=50).compiled
+    assert not any(tmp_path.rglob("*.so"))
+    from retarget.opensim.compiled import _compiler
+
+    if _compiler() is None:
+        pytest.skip("no C compiler on this machine")
+    assert OpenSimIK(gait, weights, options=SolverOptions(compile=True)).compiled
+    assert OpenSimIK(gait, weights, frames=50).compiled  # now cached

@@ -41,7 +41,7 @@ def _compiler() -> str | None:
 
 
 def compiled(build: Callable[[], ca.Function], key: str, name: str, *, compile: bool | None = None,
-             log=None) -> tuple[ca.Function, bool]:
+             build_library: bool = True, log=None) -> tuple[ca.Function, bool]:
     """``(function ready to call, whether it is compiled)``.
 
     build : makes the CasADi function (called only when the library is not cached, or without a compiler)
@@ -49,6 +49,8 @@ def compiled(build: Callable[[], ca.Function], key: str, name: str, *, compile: 
         and the compiler flags into the cache folder's name)
     name : the function's name
     compile : True (require a compiler), False (never compile), None (compile when possible)
+    build_library : with ``compile=None``, whether to compile a library that is not cached yet (False:
+        use a cached one if there is one, else CasADi's virtual machine)
     log : callable taking a message, told about a compilation before it starts
     """
     if compile is False:
@@ -63,6 +65,8 @@ def compiled(build: Callable[[], ca.Function], key: str, name: str, *, compile: 
     folder = cache_root() / digest
     lib = folder / f"osim_{digest}.so"
     if not lib.exists():
+        if not build_library and not compile:
+            return build(), False
         function = build()
         if log is not None:
             log(f"compiling the IK function into {folder} (once per model and marker set)")

@@ -82,7 +82,7 @@ def fit_opensim(trial: str | Path | Trajectories | None = None, *, model: str | 
     keep = select_times(times, time_range or (s.time_range if s is not None else None))
     weights = dict(s.marker_weights) if s is not None else {n: 1.0 for n in data.names}
     tasks = s.coordinate_tasks if s is not None else ()
-    ik = OpenSimIK(m, weights, tasks, options=options, log=log)
+    ik = OpenSimIK(m, weights, tasks, options=options, frames=len(keep), log=log)
     values = None
     if s is not None and s.coordinate_file is not None and any(t.value_type == "from_file" for t in tasks):
         values = coordinate_file_values(m, s.coordinate_file, times[keep])

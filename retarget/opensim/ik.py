@@ -56,7 +56,11 @@ class SolverOptions:
     max_iterations, first_max_iterations : per frame; the first frame starts far from its answer
     tolerance : stop when an accepted step lowers the cost by less than this fraction of it
     step_tolerance : stop when an accepted step moves no coordinate by more than this
-    compile : True (require gcc), False (CasADi's virtual machine), None (compile when possible)
+    compile : True (compile, requiring gcc), False (CasADi's virtual machine), None (automatic: a
+        cached library when there is one; otherwise compile only for trials of at least
+        ``compile_min_frames`` frames, because compiling takes ~10 s per model and the virtual
+        machine is only ~2.3× slower — 390 vs 870 frames/s on gait2354 — so it wins below a few
+        thousand frames)
     extrapolate : start each frame from the constant-velocity prediction of the last two
     """
 
@@ -65,6 +69,7 @@ class SolverOptions:
     tolerance: float = 1e-9
     step_tolerance: float = 1e-9
     compile: bool | None = None
+    compile_min_frames: int = 3000
     extrapolate: bool = True
 
     def __post_init__(self) -> None:
@@ -107,11 +112,12 @@ class OpenSimIK:
     marker_weights : marker name -> weight (markers absent from the model are ignored; OpenSim's
         marker tasks). Markers with weight 0 are not used.
     coordinate_tasks : CoordinateTask sequence (tasks on locked or coupled coordinates are ignored)
+    frames : how many frames will be solved, if known (for ``SolverOptions.compile=None``)
     """
 
     def __init__(self, model: OsimModel, marker_weights: Mapping[str, float],
                  coordinate_tasks: Sequence[CoordinateTask] = (), *, options: SolverOptions | None = None,
-                 log=None):
+                 frames: int | None = None, log=None):
         self.model = model
         self.options = options or SolverOptions()
         used = [m for m in model.markers if marker_weights.get(m.name, 0.0) > 0.0]
@@ -134,8 +140,10 @@ class OpenSimIK:
         self.upper = np.array([c.range[1] if c.clamped else np.inf for c in coords])
         self.fixed = np.array([c.default for c in model.coordinates])
         used_model = dataclasses.replace(model, markers=tuple(used))
+        worth = frames is None or frames >= self.options.compile_min_frames
         self._function, self.compiled = compiled(lambda: self._build(used_model), self._key(used_model),
-                                                 "osim_ik_step", compile=self.options.compile, log=log)
+                                                 "osim_ik_step", compile=self.options.compile,
+                                                 build_library=worth, log=log)
         self._bind()
 
     def _key(self, model: OsimModel) -> str:
