@@ -274,6 +274,7 @@ def test_coordinate_tasks_from_a_file(gait, tmp_path):
     np.testing.assert_allclose(result.q[:, gait.coordinate_index("mtp_angle_r")], np.radians([0.0, 10.0]), atol=1e-6)
 
 
+@pytest.mark.slow
 def test_a_short_trial_of_a_new_model_runs_on_the_virtual_machine(monkeypatch, tmp_path, gait):
     """compile=None: no library is compiled for a short trial (the ~10 s would not pay off); a cached
     one is used when there is one; compile=True compiles."""
