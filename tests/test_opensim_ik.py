@@ -12,7 +12,7 @@ from pathlib import Path
 import casadi as ca
 import numpy as np
 import pytest
-from osim_fixtures import all_joints_model, needs_opensim, run_opensim_script
+from support.opensim_models import all_joints_model, needs_opensim, run_opensim_script
 
 from mocap.errors import FormatError, SpecificationError
 from mocap.io import mot

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from osim_fixtures import needs_opensim, run_opensim_script, shared_data
+from support.opensim_models import needs_opensim, run_opensim_script, shared_data
 
 from mocap.osim import marker_positions, parse_osim, read_osim
 from mocap.osim.scaling import measurement_factor, scale_model

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from osim_fixtures import all_joints_model, needs_opensim, shared_data
+from support.opensim_models import all_joints_model, needs_opensim, shared_data
 
 from mocap.errors import FormatError
 from mocap.osim import (

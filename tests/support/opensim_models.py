@@ -1,24 +1,15 @@
-"""Shared helpers of the OpenSim tests (not a test module): a model with every joint type, where the
-shared data folder is, whether OpenSim can be run."""
+"""Shared helpers of the OpenSim tests: a model with every joint type, whether OpenSim can be run."""
 
 from __future__ import annotations
 
 import subprocess
 import sys
 import tempfile
-from pathlib import Path
 
 import numpy as np
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
-
-
-def shared_data() -> Path | None:
-    for base in (REPO.parent, REPO.parent.parent):
-        if (base / "shared" / "data").is_dir():
-            return base / "shared" / "data"
-    return None
+from support.paths import shared_data_dir as shared_data  # noqa: F401 - re-exported for the OpenSim tests
 
 
 def _opensim_importable() -> bool:
