@@ -22,6 +22,7 @@ __all__ = [
     "end_effector_error",
     "floor_penetration",
     "foot_skating",
+    "frames_at_bound",
     "frames_over",
     "joint_angle_error",
     "joint_position_error",
@@ -123,6 +124,14 @@ def limit_violation_mask(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, *,
     """``(F, D)`` bool, True where ``q`` lies outside ``[lower − tol, upper + tol]``."""
     q = np.asarray(q, dtype=float)
     return (q < np.asarray(lower) - tol) | (q > np.asarray(upper) + tol)
+
+
+def frames_at_bound(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, tol: float = 1e-6) -> np.ndarray:
+    """How many frames each DOF of ``q (F, D)`` sits on its lower or upper limit (within ``tol``):
+    ``(D,)`` int. A joint held at its bound for many frames says the limit, not the data, set the pose."""
+    q = np.asarray(q, dtype=float)
+    lo, hi = np.asarray(lower, float), np.asarray(upper, float)
+    return np.count_nonzero((q <= lo + tol) | (q >= hi - tol), axis=0)
 
 
 def limit_violations(q: np.ndarray, lower: np.ndarray, upper: np.ndarray, *, tol: float = 1e-9) -> int:

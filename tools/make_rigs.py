@@ -73,11 +73,13 @@ def human():
         joint(f"wrist_{side}", f"forearm_{side}", [0, s * 0.13, 0], [
             rot(f"wrist_{side}_flex", neg(sx), -70, 70), rot(f"wrist_{side}_dev", neg(sz), -25, 30)])
         joint(f"hip_{side}", "pelvis", [0, s * 0.09, 0], [
-            rot(f"hip_{side}_flex", neg(Y), -25, 120), rot(f"hip_{side}_abd", sx, -25, 45),
+            # hip extension to 35° (published passive ranges reach 30°; sprinting toe-off 25-30°)
+            rot(f"hip_{side}_flex", neg(Y), -35, 120), rot(f"hip_{side}_abd", sx, -25, 45),
             rot(f"hip_{side}_rot", sz, -40, 45)])
         joint(f"knee_{side}", f"hip_{side}", [0, 0, -0.43], [rot(f"knee_{side}_flex", Y, 0, 150)])
         joint(f"ankle_{side}", f"knee_{side}", [0, 0, -0.42], [
-            rot(f"ankle_{side}_dorsi", neg(Y), -50, 30), rot(f"ankle_{side}_inv", neg(sx), -20, 30)])
+            # dorsiflexion to 45° (weight-bearing: deep squats and the stance of a sprint reach 35-45°)
+            rot(f"ankle_{side}_dorsi", neg(Y), -50, 45), rot(f"ankle_{side}_inv", neg(sx), -20, 30)])
         joint(f"toe_{side}", f"ankle_{side}", [0.14, 0, -0.05], [rot(f"toe_{side}_flex", neg(Y), -30, 60)])
     # Order joints: spine chain first, then arms, then legs (parents always before children).
     order = ["pelvis", "spine_lower", "spine_mid", "spine_upper", "neck", "head"]

@@ -49,21 +49,8 @@ def _fields(line: str) -> list[str]:
     return line.split("\t") if "\t" in line else line.split()
 
 
-def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | float | None = None) -> Trajectories:
-    """Parse TRC bytes into :class:`Trajectories` (metres, Z up).
-
-    Parameters
-    ----------
-    up : ``"Y"`` (default, OpenSim), ``"Z"`` or ``"auto"``
-    units : override the file's ``Units`` header (a name or metres per unit)
-    """
-    auto_up = str(up).strip().lower() == "auto"
-    if not auto_up:
-        resolve_up(up)
-    text = decode_text(data, source)
-    lines = text.splitlines()
-    if not lines or not text.strip():
-        raise FormatError(source, "line 1", "empty file")
+def _header(lines: list[str], source: Source) -> tuple[dict[str, str], dict[str, str]]:
+    """The header of lines 2–3 as ``{name: value}``, and ``{lower-case name: name}``."""
     if not lines[0].strip().lower().startswith("pathfiletype"):
         raise FormatError(source, "line 1", f"not a TRC file: expected 'PathFileType', found {lines[0][:40]!r}")
     if len(lines) < 5:
@@ -83,6 +70,26 @@ def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | flo
     missing = [k for k in REQUIRED_HEADER if k.lower() not in lower]
     if missing:
         raise FormatError(source, "line 2", f"header lacks {', '.join(missing)}; found {', '.join(header) or 'nothing'}")
+
+    return header, lower
+
+
+def parse(data: bytes, *, source: Source = None, up: str = "Y", units: str | float | None = None) -> Trajectories:
+    """Parse TRC bytes into :class:`Trajectories` (metres, Z up).
+
+    Parameters
+    ----------
+    up : ``"Y"`` (default, OpenSim), ``"Z"`` or ``"auto"``
+    units : override the file's ``Units`` header (a name or metres per unit)
+    """
+    auto_up = str(up).strip().lower() == "auto"
+    if not auto_up:
+        resolve_up(up)
+    text = decode_text(data, source)
+    lines = text.splitlines()
+    if not lines or not text.strip():
+        raise FormatError(source, "line 1", "empty file")
+    header, lower = _header(lines, source)
 
     def h(name: str) -> str:
         return header[lower[name.lower()]]

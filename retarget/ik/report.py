@@ -42,7 +42,8 @@ def build_report(result) -> dict:
     marker name), ``iterations`` and ``status`` (lists over frames), ``status_counts``,
     ``failing_frames`` (frames over a threshold or not solved), ``frames_over_rms``, ``frames_over_max``,
     ``unsolved_frames``, ``reinitialised_frames``, ``limit_violations`` (count of ``q`` entries outside
-    the limits, checked on the returned poses), ``seconds``, ``frames_per_second`` and ``summary``.
+    the limits, checked on the returned poses), ``frames_at_bound`` (DOF name → frames it sits on a
+    limit, for the DOFs that ever do: the limit, not the markers, posed them), ``seconds``, ``frames_per_second`` and ``summary``.
     """
     o = result.options
     res = result.residuals
@@ -58,6 +59,7 @@ def build_report(result) -> dict:
     present = ~np.isnan(res)
     finite_rms = rms[np.isfinite(rms)]
     violations = metrics.limit_violations(result.q, sk.lower, sk.upper)
+    at_bound = metrics.frames_at_bound(result.q, sk.lower, sk.upper)
     return {
         "frames": int(result.n_frames),
         "rate": float(result.motion.rate),
@@ -83,6 +85,7 @@ def build_report(result) -> dict:
         "unsolved_frames": [int(f) for f in unsolved],
         "reinitialised_frames": [int(f) for f in np.flatnonzero(result.reinitialised)],
         "limit_violations": int(violations),
+        "frames_at_bound": {sk.dof_names[i]: int(at_bound[i]) for i in np.flatnonzero(at_bound)},
         "seconds": round(float(result.seconds), 4),
         "frames_per_second": round(float(result.frames_per_second), 1) if math.isfinite(result.frames_per_second) else None,
         "summary": {
