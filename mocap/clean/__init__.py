@@ -1,0 +1,1 @@
+"""Cleaning a capture before fitting (filled in below)."""
