@@ -49,7 +49,7 @@ class CleanOptions:
     swap_penalty: float = 12.0
     fill: tuple[str, ...] = FILL_METHODS
     spline_max_gap_s: float = 0.1
-    spline_context: int = 8
+    spline_context: int = 6
     rigid_max_gap_s: float | None = None
     rigid_min_markers: int = 3
     rigid_reference_frames: int = 60

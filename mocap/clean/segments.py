@@ -12,6 +12,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from mocap.clean.runs import nanmedian0
 from mocap.markers import MarkerSet
 
 __all__ = ["distance_statistics", "segments_from_marker_set", "segments_from_rigidity", "segment_of"]
@@ -41,13 +42,8 @@ def distance_statistics(positions: np.ndarray, *, min_frames: int = 10) -> tuple
     for a in range(M):
         d = np.linalg.norm(q[:, a:a + 1] - q[:, a:], axis=-1)  # (F', M - a)
         n = np.sum(np.isfinite(d), axis=0)
-        with np.errstate(all="ignore"):
-            import warnings
-
-            with warnings.catch_warnings():
-                warnings.simplefilter("ignore", RuntimeWarning)
-                med = np.nanmedian(d, axis=0)
-                mad = np.nanmedian(np.abs(d - med), axis=0) * 1.4826
+        med = nanmedian0(d)
+        mad = nanmedian0(np.abs(d - med)) * 1.4826
         ok = n >= min_frames
         length[a, a:] = np.where(ok, med, np.nan)
         spread[a, a:] = np.where(ok, mad, np.nan)

@@ -22,10 +22,57 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["leave_one_out", "detect_spikes"]
+from mocap.clean.runs import nanmedian0
+
+__all__ = ["leave_one_out", "detect_spikes", "noise_sigma"]
 
 _CHI3_MEDIAN = 1.5382  # median of the norm of a standard 3-D Gaussian
 _KINDS = ("two", "left", "right", "left2", "right2")
+
+
+def _inverse(S: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+    """Inverse and determinant of the Hankel normal matrices ``A[i, j] = S[i + j]`` (k ≤ 3), in closed form.
+
+    ``numpy.linalg.inv`` on tens of thousands of 3×3 matrices spends its time in per-matrix LAPACK
+    calls; the adjugate is a few array operations. Singular matrices get determinant 0 and a finite
+    (meaningless) inverse, which the caller masks.
+    """
+    shape = S.shape[:-1]
+    inv = np.zeros(shape + (k, k))
+    if k == 1:
+        det = S[..., 0]
+        inv[..., 0, 0] = 1.0 / np.where(det == 0, 1.0, det)
+        return inv, det
+    if k == 2:
+        a, b, d = S[..., 0], S[..., 1], S[..., 2]
+        det = a * d - b * b
+        r = 1.0 / np.where(det == 0, 1.0, det)
+        inv[..., 0, 0], inv[..., 0, 1], inv[..., 1, 0], inv[..., 1, 1] = d * r, -b * r, -b * r, a * r
+        return inv, det
+    s0, s1, s2, s3, s4 = (S[..., i] for i in range(5))
+    c00 = s2 * s4 - s3 * s3
+    c01 = -(s1 * s4 - s3 * s2)
+    c02 = s1 * s3 - s2 * s2
+    c11 = s0 * s4 - s2 * s2
+    c12 = -(s0 * s3 - s1 * s2)
+    c22 = s0 * s2 - s1 * s1
+    det = s0 * c00 + s1 * c01 + s2 * c02
+    r = 1.0 / np.where(det == 0, 1.0, det)
+    for (i, j), c in {(0, 0): c00, (0, 1): c01, (0, 2): c02, (1, 1): c11, (1, 2): c12, (2, 2): c22}.items():
+        inv[..., i, j] = c * r
+        inv[..., j, i] = c * r
+    return inv, det
+
+
+def _count(present: np.ndarray, offsets) -> np.ndarray:
+    """``(F, M)`` number of present samples at ``t + offsets``."""
+    F = present.shape[0]
+    n = np.zeros(present.shape)
+    for tau in offsets:
+        lo, hi = max(0, -tau), min(F, F - tau)
+        if lo < hi:
+            n[lo:hi] += present[lo + tau:hi + tau]
+    return n
 
 
 def _fit(x: np.ndarray, present: np.ndarray, offsets, degree: int) -> tuple[np.ndarray, ...]:
@@ -55,21 +102,14 @@ def _fit(x: np.ndarray, present: np.ndarray, offsets, degree: int) -> tuple[np.n
             S[lo:hi, :, e] += p * float(tau) ** e
         for e in range(k):
             B[lo:hi, :, e] += v * float(tau) ** e
-    A = np.empty((F, M, k, k))
-    for i in range(k):
-        for j in range(k):
-            A[..., i, j] = S[..., i + j]
     ok = n >= k
-    A[~ok] = np.eye(k)
-    det = np.linalg.det(A)
+    Ainv, det = _inverse(S, k)
     ok &= np.abs(det) > 1e-9
-    A[~ok] = np.eye(k)
-    Ainv = np.linalg.inv(A)
-    coef = np.einsum("fmij,fmjc->fmic", Ainv, B)
+    coef = Ainv @ B
     pred = np.where(ok[..., None], coef[..., 0, :], np.nan)
     lev = np.where(ok, Ainv[..., 0, 0], np.nan)
     # RSS = Σx² − Σ coefᵀB (normal equations); relative to the data's size, so guard the round-off
-    rss = np.maximum(xx - np.einsum("fmic,fmic->fm", coef, B), 0.0)
+    rss = np.maximum(xx - np.sum(coef * B, axis=(-1, -2)), 0.0)
     dof = 3.0 * (n - k)
     with np.errstate(all="ignore"):
         rms = np.where(ok & (dof > 0), np.sqrt(rss / np.maximum(dof, 1.0)), np.nan)
@@ -94,8 +134,8 @@ def leave_one_out(positions: np.ndarray, present: np.ndarray, window: int = 4) -
     x = np.asarray(positions, dtype=float)
     out: dict[str, np.ndarray] = {}
     p2, lev2, _, rms2 = _fit(x, present, [t for t in range(-window, window + 1) if t != 0], 2)
-    nl = _fit(x, present, range(-window, 0), 0)[2]
-    nr = _fit(x, present, range(1, window + 1), 0)[2]
+    nl = _count(present, range(-window, 0))
+    nr = _count(present, range(1, window + 1))
     two_ok = (nl >= 2) & (nr >= 2) & present
     out["two"] = np.where(two_ok, np.linalg.norm(x - p2, axis=-1), np.nan)
     out["two_lev"] = lev2
@@ -119,12 +159,8 @@ def leave_one_out(positions: np.ndarray, present: np.ndarray, window: int = 4) -
 
 def _scale(err: np.ndarray, lev: np.ndarray) -> np.ndarray:
     """Per-marker robust per-coordinate σ of prediction errors ``(M,)`` from ``err (F, M)`` and leverage."""
-    import warnings
-
     z = err / np.sqrt(1.0 + np.where(np.isfinite(lev), lev, 0.0))
-    with warnings.catch_warnings():
-        warnings.simplefilter("ignore", RuntimeWarning)
-        return np.nanmedian(z, axis=0) / _CHI3_MEDIAN
+    return nanmedian0(z) / _CHI3_MEDIAN
 
 
 def _local_max(score: np.ndarray, cand: np.ndarray, window: int) -> np.ndarray:
@@ -140,8 +176,11 @@ def _local_max(score: np.ndarray, cand: np.ndarray, window: int) -> np.ndarray:
 
 def detect_spikes(positions: np.ndarray, present: np.ndarray, *, threshold: float = 6.0, floor: float = 0.012,
                   window: int = 4, iterations: int = 4,
-                  consistency: float = 3.0) -> tuple[np.ndarray, np.ndarray]:
+                  consistency: float = 3.0, phases: tuple[str, ...] = ("two", "one")) -> tuple[np.ndarray, np.ndarray]:
     """Find spikes among the ``present (F, M)`` samples of ``positions (F, M, 3)`` metres.
+
+    ``phases``: ``"two"`` (two-sided tests) and ``"one"`` (gap edges); leave out ``"one"`` while label
+    swaps are still in the data (a sample between a gap and a swap's start looks like an edge spike).
 
     Returns
     -------
@@ -155,7 +194,7 @@ def detect_spikes(positions: np.ndarray, present: np.ndarray, *, threshold: floa
     scales = None
     # two-sided tests first, to convergence: a one-sided fit at a gap's edge that reaches over a
     # spike inherits its error, so one-sided tests wait until the spikes they could see are gone
-    for phase in ("two", "one"):
+    for phase in phases:
         for _ in range(iterations):
             r = leave_one_out(x, use & ~spikes, window)
             if scales is None:  # from the data as given: removing a few spikes barely moves a median
@@ -195,3 +234,15 @@ def detect_spikes(positions: np.ndarray, present: np.ndarray, *, threshold: floa
             if phase == "one":
                 break  # removing a gap's edge sample makes its neighbour the edge: never repeat
     return spikes, error
+
+
+def noise_sigma(positions: np.ndarray, present: np.ndarray | None = None, window: int = 4) -> np.ndarray:
+    """``(M,)`` metres: robust per-coordinate σ of each marker's leave-one-out prediction error.
+
+    The marker's noise, plus what its motion adds at this frame rate; NaN for a marker never
+    measured with two samples on each side.
+    """
+    x = np.asarray(positions, dtype=float)
+    use = np.isfinite(x[..., 0]) if present is None else np.asarray(present, dtype=bool)
+    r = leave_one_out(x, use, window)
+    return _scale(r["two"], r["two_lev"])
