@@ -16,6 +16,7 @@ from mocap.clean.segments import distance_statistics, segments_from_marker_set, 
 from mocap.clean.spikes import detect_spikes, noise_sigma
 from mocap.clean.swaps import SwapEvent, detect_swaps
 from mocap.clean.validity import frozen_samples, zero_samples
+from mocap.clean.write import write_cleaned, write_report
 
 __all__ = [
     "FILL_METHODS",
@@ -38,5 +39,7 @@ __all__ = [
     "segments_from_marker_set",
     "segments_from_rigidity",
     "spline_fill",
+    "write_cleaned",
+    "write_report",
     "zero_samples",
 ]

@@ -158,10 +158,26 @@ def _run_evidence(E: np.ndarray, T: np.ndarray, start: int, stop: int) -> float:
     return d
 
 
-def _accept(states, saving, E, T, pairs, partners, penalty, F, M) -> list[SwapEvent]:
+def _near_at(pos: np.ndarray, a: int, b: int, t: int, max_distance: float, reach: int = 0) -> bool:
+    """Were markers ``a`` and ``b`` both measured within ``reach`` frames of ``t``, and within ``max_distance``?"""
+    F = pos.shape[0]
+    lo, hi = max(0, t - reach), min(F, t + reach + 1)
+    pa, pb = pos[lo:hi, a], pos[lo:hi, b]
+    fa = np.flatnonzero(np.isfinite(pa[:, 0]))
+    fb = np.flatnonzero(np.isfinite(pb[:, 0]))
+    if fa.size == 0 or fb.size == 0:
+        return False
+    ia = fa[np.argmin(np.abs(fa + lo - t))]
+    ib = fb[np.argmin(np.abs(fb + lo - t))]
+    return bool(np.linalg.norm(pa[ia] - pb[ib]) < max_distance)
+
+
+def _accept(states, saving, E, T, pairs, partners, penalty, F, M, pos, max_distance) -> list[SwapEvent]:
     """The crossed stretches worth more than ``penalty`` beyond their switches, surest pair first.
 
-    A stretch is deferred to the next round when an event accepted in this round touches its markers
+    A swap starts where a labeller confuses two visible markers, so both must be measured, and near
+    each other, where the stretch starts: a "swap" onto a label that is missing there is more likely
+    a marker the data do not explain than a mislabel, and moving it would do harm. A stretch is deferred to the next round when an event accepted in this round touches its markers
     or their partners at the same time: its evidence was computed against labels that just changed
     (undoing a left-right swap of the front head markers must not make the back ones look swapped).
     """
@@ -175,6 +191,8 @@ def _accept(states, saving, E, T, pairs, partners, penalty, F, M) -> list[SwapEv
         for start, stop in runs(states[i] == 1):
             evidence = _run_evidence(E[i], T[i], int(start), int(stop))
             if evidence < penalty:
+                continue
+            if not _near_at(pos, a, b, int(start), max_distance):
                 continue
             if touched[max(0, start - 1):stop + 1][:, influence].any():
                 continue
@@ -222,7 +240,7 @@ def detect_swaps(positions: np.ndarray, length: np.ndarray, spread: np.ndarray,
         scale1 = np.maximum(scale1, min_sigma)
         E, T = _pair_costs(pos, pred, since, pairs, partners, length, sigma, scale1, penalty, cap)
         states, saving = _viterbi(E, T)
-        new = _accept(states, saving, E, T, pairs, partners, penalty, F, M)
+        new = _accept(states, saving, E, T, pairs, partners, penalty, F, M, pos, max_distance)
         if not new:
             break
         for ev in new:
