@@ -9,7 +9,8 @@ in time, so the error does not grow with the gap's length — it is that of the 
 The error estimate of a filled sample: the scatter of the marker about the shape over the
 reference frames (how rigid the segment really is, soft tissue included), and the donors' fit
 residual in that frame amplified by how far the marker sits from the donors' centre relative to
-their spread (a rotation error grows with the lever arm).
+their spread off a line (a rotation error grows with the lever arm). Donors (nearly) on one line
+are refused: they do not fix the rotation about that line.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ def _smooth(v: np.ndarray, u: np.ndarray, window: int) -> tuple[np.ndarray, np.n
 
 def rigid_fill(positions: np.ndarray, present: np.ndarray, fillable: np.ndarray,
                segment_mates: list[tuple[int, ...]], *, min_donors: int = 3, reference: int = 60,
-               min_reference: int = 3, smooth: int = 9) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+               min_reference: int = 3, smooth: int = 9, min_spread: float = 0.01) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Fill ``fillable (F, M)`` samples from measured segment mates.
 
     Parameters
@@ -74,6 +75,7 @@ def rigid_fill(positions: np.ndarray, present: np.ndarray, fillable: np.ndarray,
     min_donors : measured mates needed in a frame
     reference : frames nearest the gap to average the shape over
     min_reference : fewer reference frames than this: no fill
+    min_spread : metres; donors closer than this to a common line are not used
     smooth : odd window (frames) of the quadratic Savitzky–Golay smoothing of a filled stretch at
         least that long (0: none); each frame's fit carries the donors' noise, which the motion of a
         segment at capture rates does not
@@ -107,13 +109,18 @@ def rigid_fill(positions: np.ndarray, present: np.ndarray, fillable: np.ndarray,
                 centre = 0.5 * (a + b - 1)
                 near = ref_frames[np.argsort(np.abs(ref_frames - centre), kind="stable")[:reference]]
                 shape, scatter = _shape(x, np.sort(near), donors, m)
+                c = shape[:-1].mean(axis=0)
+                sv = np.linalg.svd(shape[:-1] - c, compute_uv=False)
+                # spread of the donors off their principal line: markers on a line (two condyles and
+                # the knee centre between them) leave the rotation about it undetermined
+                off_line = float(np.sqrt(np.sum(sv[1:] ** 2) / len(donors)))
+                if off_line < min_spread:
+                    continue
                 tgt = x[a:b][:, donors]  # (G, D, 3)
                 R, t = kabsch(np.broadcast_to(shape[:-1], tgt.shape), tgt)
                 fit = np.einsum("nij,pj->npi", R, shape[:-1]) + t[:, None]
                 e = np.sqrt(np.mean(np.sum((fit - tgt) ** 2, axis=-1), axis=1))  # (G,) donors' RMS residual
-                c = shape[:-1].mean(axis=0)
-                spread = np.sqrt(np.mean(np.sum((shape[:-1] - c) ** 2, axis=-1)))
-                lever = np.linalg.norm(shape[-1] - c) / max(spread, 1e-6)
+                lever = np.linalg.norm(shape[-1] - c) / off_line
                 v = np.einsum("nij,j->ni", R, shape[-1]) + t
                 u = np.sqrt(np.nan_to_num(scatter) ** 2 + e**2 * (1.0 + lever**2))
                 values[a:b, m], unc[a:b, m] = _smooth(v, u, smooth)

@@ -174,6 +174,36 @@ def _local_max(score: np.ndarray, cand: np.ndarray, window: int) -> np.ndarray:
     return cand & (s >= best)
 
 
+def _candidates(r: dict, scales: dict, phase: str, threshold: float, floor: float, consistency: float,
+                use: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Spike candidates ``(F, M)``, their scores (metres) and where this window's two-sided fit is trusted."""
+    # a prediction counts only if its own samples agree with it: a fit across a jump (a swap's
+    # boundary, another spike) says nothing about the sample between
+    err = {k: np.where(~(r[k + "_rms"] > consistency * scales[k]), r[k], np.nan) for k in _KINDS}
+    lim = {k: np.maximum(threshold * scales[k] * np.sqrt(1.0 + np.nan_to_num(r[k + "_lev"])), floor) for k in _KINDS}
+    trusted = np.isfinite(err["two"])
+    if phase == "two":
+        two = err["two"]
+        # NaN compares False: both one-sided lines must exist, be consistent and disagree
+        cand = (two > lim["two"]) & (np.minimum(err["left"], err["right"]) > 0.5 * two)
+        return cand, np.where(cand, two, 0.0), trusted
+    judged = np.zeros(use.shape, dtype=int)
+    agree = np.zeros(use.shape, dtype=bool)
+    long_side = np.zeros(use.shape, dtype=bool)
+    score = np.zeros(use.shape)
+    for side in ("left", "right"):
+        # the parabola where that side has 4 samples, else the line (judging, not convicting)
+        e = np.where(np.isfinite(err[side + "2"]), err[side + "2"], err[side])
+        el = np.where(np.isfinite(err[side + "2"]), lim[side + "2"], lim[side])
+        have = np.isfinite(e)
+        judged += have
+        agree |= have & ~(e > el)
+        long_side |= np.isfinite(err[side + "2"])
+        score = np.where(have, np.fmax(score, e), score)
+    cand = np.isnan(r["two"]) & (judged > 0) & ~agree & long_side & use
+    return cand, np.where(cand, score, 0.0), np.isfinite(r["two"])
+
+
 def detect_spikes(positions: np.ndarray, present: np.ndarray, *, threshold: float = 6.0, floor: float = 0.012,
                   window: int = 4, iterations: int = 4,
                   consistency: float = 3.0, phases: tuple[str, ...] = ("two", "one")) -> tuple[np.ndarray, np.ndarray]:
@@ -191,41 +221,25 @@ def detect_spikes(positions: np.ndarray, present: np.ndarray, *, threshold: floa
     use = np.asarray(present, dtype=bool) & np.isfinite(x[..., 0])
     spikes = np.zeros(use.shape, dtype=bool)
     error = np.full(use.shape, np.nan)
-    scales = None
+    scales: dict[int, dict[str, np.ndarray]] = {}
+    windows = (window, 2) if window > 2 else (window,)
     # two-sided tests first, to convergence: a one-sided fit at a gap's edge that reaches over a
     # spike inherits its error, so one-sided tests wait until the spikes they could see are gone
     for phase in phases:
         for _ in range(iterations):
-            r = leave_one_out(x, use & ~spikes, window)
-            if scales is None:  # from the data as given: removing a few spikes barely moves a median
-                scales = {k: _scale(r[k], r[k + "_lev"]) for k in _KINDS}
-            # a prediction counts only if its own samples agree with it: a fit across a jump (a swap's
-            # boundary, a spike) says nothing about the sample between
-            err = {k: np.where(~(r[k + "_rms"] > consistency * scales[k]), r[k], np.nan)
-                   for k in _KINDS}
-            lim = {k: np.maximum(threshold * scales[k] * np.sqrt(1.0 + np.nan_to_num(r[k + "_lev"])), floor)
-                   for k in _KINDS}
-            if phase == "two":
-                two = err["two"]
-                # NaN compares False: both one-sided lines must exist, be consistent and disagree
-                cand = (two > lim["two"]) & (np.minimum(err["left"], err["right"]) > 0.5 * two)
-                score = np.where(cand, two, 0.0)
-            else:
-                judged = np.zeros(use.shape, dtype=int)
-                agree = np.zeros(use.shape, dtype=bool)
-                long_side = np.zeros(use.shape, dtype=bool)
-                score = np.zeros(use.shape)
-                for side in ("left", "right"):
-                    # the parabola where that side has 4 samples, else the line (judging, not convicting)
-                    e = np.where(np.isfinite(err[side + "2"]), err[side + "2"], err[side])
-                    el = np.where(np.isfinite(err[side + "2"]), lim[side + "2"], lim[side])
-                    have = np.isfinite(e)
-                    judged += have
-                    agree |= have & ~(e > el)
-                    long_side |= np.isfinite(err[side + "2"])
-                    score = np.where(have, np.fmax(score, e), score)
-                cand = np.isnan(r["two"]) & (judged > 0) & ~agree & long_side & use & ~spikes
-                score = np.where(cand, score, 0.0)
+            cand = np.zeros(use.shape, dtype=bool)
+            score = np.zeros(use.shape)
+            untrusted = np.ones(use.shape, dtype=bool)
+            # the narrow window only where the wide one's own samples disagree (two spikes close together)
+            for w in windows:
+                r = leave_one_out(x, use & ~spikes, w)
+                if w not in scales:  # from the data as given: removing a few spikes barely moves a median
+                    scales[w] = {k: _scale(r[k], r[k + "_lev"]) for k in _KINDS}
+                c, sc, trusted = _candidates(r, scales[w], phase, threshold, floor, consistency, use & ~spikes)
+                c &= untrusted
+                cand |= c
+                score = np.where(c, sc, score)
+                untrusted &= ~trusted
             cand = _local_max(score, cand, window)
             if not cand.any():
                 break
