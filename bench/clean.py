@@ -37,11 +37,17 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mocap.clean import CleanOptions, clean_trajectories, kinematic_fill, rigid_fill, spline_fill  # noqa: E402
-from mocap.clean.runs import run_lengths  # noqa: E402
-from mocap.clean.segments import segment_of  # noqa: E402
-from mocap.markers import Trajectories  # noqa: E402
-from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize  # noqa: E402
+from mocap.clean import (
+    CleanOptions,
+    clean_trajectories,
+    kinematic_fill,
+    rigid_fill,
+    spline_fill,
+)
+from mocap.clean.runs import run_lengths
+from mocap.clean.segments import segment_of
+from mocap.markers import Trajectories
+from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
 
 BINS = ((1, 3), (4, 6), (7, 10), (11, 30), (31, 60), (61, 120), (121, 240))
 REAL = (("walking5.c3d", ROOT / "tests/data/real/c3d/opensim_walking5.c3d"),

@@ -12,7 +12,11 @@ from mocap.clean.fill_spline import spline_fill
 from mocap.clean.options import FILL_METHODS, CleanOptions
 from mocap.clean.report import REPORT_VERSION
 from mocap.clean.result import METHODS, CleanEvent, CleanResult
-from mocap.clean.segments import distance_statistics, segments_from_marker_set, segments_from_rigidity
+from mocap.clean.segments import (
+    distance_statistics,
+    segments_from_marker_set,
+    segments_from_rigidity,
+)
 from mocap.clean.spikes import detect_spikes, noise_sigma
 from mocap.clean.swaps import SwapEvent, detect_swaps
 from mocap.clean.validity import frozen_samples, zero_samples

@@ -27,7 +27,12 @@ from mocap.clean.options import CleanOptions
 from mocap.clean.report import build_report
 from mocap.clean.result import METHODS, CleanEvent, CleanResult
 from mocap.clean.runs import run_lengths, runs
-from mocap.clean.segments import distance_statistics, segment_of, segments_from_marker_set, segments_from_rigidity
+from mocap.clean.segments import (
+    distance_statistics,
+    segment_of,
+    segments_from_marker_set,
+    segments_from_rigidity,
+)
 from mocap.clean.spikes import detect_spikes, noise_sigma
 from mocap.clean.swaps import detect_swaps
 from mocap.clean.validity import invalid_samples
@@ -39,7 +44,7 @@ __all__ = ["clean_trajectories"]
 
 
 def _frames(seconds: float | None, rate: float, F: int) -> int:
-    return F if seconds is None else int(math.floor(seconds * rate + 1e-9))
+    return F if seconds is None else math.floor(seconds * rate + 1e-9)
 
 
 def _detect(traj: Trajectories, marker_set: MarkerSet | None, o: CleanOptions):
@@ -62,11 +67,11 @@ def _detect(traj: Trajectories, marker_set: MarkerSet | None, o: CleanOptions):
         spikes, spike_error = detect_spikes(pos, np.isfinite(pos[..., 0]), threshold=o.spike_threshold,
                                             floor=o.spike_floor_m, phases=("two",))
         pos[spikes] = np.nan
-    length, spread = distance_statistics(pos)
+    length, spread, worst = distance_statistics(pos)
     if marker_set is not None:
         segments = segments_from_marker_set(names, marker_set)
     else:
-        segments = segments_from_rigidity(spread, o.rigidity_tolerance_m)
+        segments = segments_from_rigidity(worst, o.rigidity_tolerance_m)
     mates = segment_of(segments, M)
     if o.swaps:
         pos, swaps = detect_swaps(pos, length, spread, mates, max_distance=o.swap_distance_m,

@@ -21,7 +21,7 @@ from mocap.errors import SpecificationError
 from mocap.markers import MarkerSet
 from mocap.skeleton import Skeleton
 
-__all__ = ["model_positions", "kinematic_fill"]
+__all__ = ["kinematic_fill", "model_positions"]
 
 
 def model_positions(skeleton: Skeleton, marker_set: MarkerSet, q: np.ndarray, names: Sequence[str]) -> np.ndarray:
@@ -53,7 +53,7 @@ def kinematic_fill(positions: np.ndarray, present: np.ndarray, fillable: np.ndar
     Returns values (F, M, 3), uncertainty (F, M) metres and filled (F, M) bool, like the other fills.
     """
     x = np.asarray(positions, dtype=float)
-    F, M = x.shape[:2]
+    F = x.shape[0]
     if np.atleast_2d(q).shape[0] != F:
         raise SpecificationError(f"q has {np.atleast_2d(q).shape[0]} frames, the capture {F}")
     model = model_positions(skeleton, marker_set, q, names)

@@ -17,7 +17,7 @@ import numpy as np
 
 from mocap.clean.runs import gap_runs
 
-__all__ = ["spline_fill_gap", "spline_fill"]
+__all__ = ["spline_fill", "spline_fill_gap"]
 
 
 def _polyfit(t: np.ndarray, y: np.ndarray, degree: int, t_out: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:

@@ -6,7 +6,7 @@ from dataclasses import asdict, dataclass
 
 from mocap.errors import SpecificationError
 
-__all__ = ["CleanOptions", "FILL_METHODS"]
+__all__ = ["FILL_METHODS", "CleanOptions"]
 
 #: The fill methods, in the order :func:`mocap.clean.clean_trajectories` tries them by default.
 FILL_METHODS = ("spline", "rigid", "kinematic")
@@ -49,7 +49,7 @@ class CleanOptions:
     swap_penalty: float = 12.0
     fill: tuple[str, ...] = FILL_METHODS
     spline_max_gap_s: float = 0.1
-    spline_context: int = 6
+    spline_context: int = 4
     rigid_max_gap_s: float | None = None
     rigid_min_markers: int = 3
     rigid_reference_frames: int = 60

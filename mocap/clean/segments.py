@@ -12,13 +12,13 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mocap.clean.runs import nanmedian0
+from mocap.clean.runs import nanmedian0, nanquantile0
 from mocap.markers import MarkerSet
 
-__all__ = ["distance_statistics", "segments_from_marker_set", "segments_from_rigidity", "segment_of"]
+__all__ = ["distance_statistics", "segment_of", "segments_from_marker_set", "segments_from_rigidity"]
 
 
-def distance_statistics(positions: np.ndarray, *, min_frames: int = 10) -> tuple[np.ndarray, np.ndarray]:
+def distance_statistics(positions: np.ndarray, *, min_frames: int = 10) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Robust length and spread of every marker-to-marker distance.
 
     Parameters
@@ -31,11 +31,15 @@ def distance_statistics(positions: np.ndarray, *, min_frames: int = 10) -> tuple
     spread : ndarray (M, M), metres, 1.4826 × the median absolute deviation of that distance
         (robust σ; a swap or a spike does not move it). NaN where fewer than ``min_frames`` frames
         have both.
+    worst : ndarray (M, M), metres, the 95th percentile of the distance's deviation from its median
+        divided by 1.96 (σ if it were Gaussian): what rigidity must hold *most of the time*, so a
+        distance that is steady half the capture and swings the other half is not rigid
     """
     p = np.asarray(positions, dtype=float)
     F, M = p.shape[:2]
     length = np.full((M, M), np.nan)
     spread = np.full((M, M), np.nan)
+    worst = np.full((M, M), np.nan)
     # long captures: a regular subsample of frames is enough for a median
     step = max(1, F // 1500)
     q = p[::step]
@@ -43,15 +47,19 @@ def distance_statistics(positions: np.ndarray, *, min_frames: int = 10) -> tuple
         d = np.linalg.norm(q[:, a:a + 1] - q[:, a:], axis=-1)  # (F', M - a)
         n = np.sum(np.isfinite(d), axis=0)
         med = nanmedian0(d)
-        mad = nanmedian0(np.abs(d - med)) * 1.4826
+        dev = np.abs(d - med)
+        mad = nanmedian0(dev) * 1.4826
+        p95 = nanquantile0(dev, 0.95) / 1.96
         ok = n >= min_frames
         length[a, a:] = np.where(ok, med, np.nan)
         spread[a, a:] = np.where(ok, mad, np.nan)
+        worst[a, a:] = np.where(ok, p95, np.nan)
     length = np.fmin(length, length.T)
     spread = np.fmin(spread, spread.T)
-    np.fill_diagonal(length, 0.0)
-    np.fill_diagonal(spread, 0.0)
-    return length, spread
+    worst = np.fmin(worst, worst.T)
+    for arr in (length, spread, worst):
+        np.fill_diagonal(arr, 0.0)
+    return length, spread, worst
 
 
 def segments_from_marker_set(names: Sequence[str], marker_set: MarkerSet) -> tuple[tuple[int, ...], ...]:
@@ -70,7 +78,8 @@ def segments_from_marker_set(names: Sequence[str], marker_set: MarkerSet) -> tup
 def segments_from_rigidity(spread: np.ndarray, tolerance: float) -> tuple[tuple[int, ...], ...]:
     """Clusters of markers whose pairwise distance spreads are all below ``tolerance`` metres.
 
-    ``spread (M, M)`` from :func:`distance_statistics`; pairs never seen together count as not rigid.
+    ``spread (M, M)``: the ``worst`` array of :func:`distance_statistics`; pairs never seen together
+    count as not rigid.
     """
     from scipy.cluster.hierarchy import fcluster, linkage
     from scipy.spatial.distance import squareform

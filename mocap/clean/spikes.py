@@ -24,7 +24,7 @@ import numpy as np
 
 from mocap.clean.runs import nanmedian0
 
-__all__ = ["leave_one_out", "detect_spikes", "noise_sigma"]
+__all__ = ["detect_spikes", "leave_one_out", "noise_sigma"]
 
 _CHI3_MEDIAN = 1.5382  # median of the norm of a standard 3-D Gaussian
 _KINDS = ("two", "left", "right", "left2", "right2")
@@ -166,7 +166,6 @@ def _scale(err: np.ndarray, lev: np.ndarray) -> np.ndarray:
 def _local_max(score: np.ndarray, cand: np.ndarray, window: int) -> np.ndarray:
     """Candidates whose score is the largest among candidates of the same marker within ±window."""
     s = np.where(cand, score, -np.inf)
-    F = s.shape[0]
     best = s.copy()
     for tau in range(1, window + 1):
         best[tau:] = np.maximum(best[tau:], s[:-tau])

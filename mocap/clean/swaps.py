@@ -27,7 +27,7 @@ import numpy as np
 
 from mocap.clean.runs import nanmedian0, runs
 
-__all__ = ["SwapEvent", "detect_swaps", "continuity_predictions", "rigid_partners"]
+__all__ = ["SwapEvent", "continuity_predictions", "detect_swaps", "rigid_partners"]
 
 _CHI3_MEDIAN = 1.5382
 

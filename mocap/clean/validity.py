@@ -11,7 +11,7 @@ import numpy as np
 
 from mocap.clean.runs import runs
 
-__all__ = ["zero_samples", "frozen_samples", "invalid_samples"]
+__all__ = ["frozen_samples", "invalid_samples", "zero_samples"]
 
 
 def zero_samples(positions: np.ndarray) -> np.ndarray:

@@ -29,9 +29,9 @@ DEC (VAX) float files are refused: writing VAX floats is not supported.
 from __future__ import annotations
 
 import io
-import struct
 import warnings
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 
@@ -45,7 +45,19 @@ __all__ = ["cleaned_c3d_bytes", "write_cleaned_c3d"]
 _INTEL, _DEC, _MIPS = 84, 85, 86
 
 
-def _layout(data: bytes, source) -> dict:
+class _Layout(NamedTuple):
+    proc: int
+    points: int
+    scale: float
+    frames: int
+    is_float: bool
+    word: int
+    frame_bytes: int
+    start: int
+
+
+def _layout(data: bytes, source) -> _Layout:
+    """Where the point words are, from py-c3d's reading of the header and parameters."""
     import c3d as pyc3d
 
     if len(data) < 512 or data[1] != 0x50:
@@ -58,28 +70,22 @@ def _layout(data: bytes, source) -> dict:
         warnings.simplefilter("ignore")
         try:
             r = pyc3d.Reader(io.BytesIO(data))
-            out = {"points": int(r.point_used), "scale": float(r.point_scale), "first": int(r.first_frame),
-                   "last": int(r.last_frame), "analog_words": int(r.header.analog_count),
-                   "data_block": int(r.header.data_block), "units": None}
-            p = r.get("POINT:UNITS")
-            if p is not None and p.bytes:
-                out["units"] = p.bytes.decode("latin-1").strip().strip("\x00").strip() or None
-        except Exception as exc:  # py-c3d raises whatever its parsing hits on a bad file
+            points, scale = int(r.point_used), float(r.point_scale)
+            frames = int(r.last_frame) - int(r.first_frame) + 1
+            analog_words, data_block = int(r.header.analog_count), int(r.header.data_block)
+        except Exception as exc:  # noqa: BLE001 -- py-c3d raises whatever its parsing hits on a bad file
             raise FormatError(source, "header/parameter section",
                               f"py-c3d cannot read it ({type(exc).__name__}: {exc})") from None
-    out["proc"] = proc
-    out["float"] = out["scale"] < 0
-    out["frames"] = out["last"] - out["first"] + 1
-    word = 4 if out["float"] else 2
-    out["word"] = word
-    out["frame_bytes"] = (4 * out["points"] + out["analog_words"]) * word
-    out["start"] = (out["data_block"] - 1) * 512
-    if out["start"] + out["frames"] * out["frame_bytes"] > len(data):
+    is_float = scale < 0
+    word = 4 if is_float else 2
+    frame_bytes = (4 * points + analog_words) * word
+    start = (data_block - 1) * 512
+    if start + frames * frame_bytes > len(data):
         raise FormatError(source, "data section", "the data section runs past the end of the file")
-    if proc == _DEC and out["float"]:
+    if proc == _DEC and is_float:
         raise FormatError(source, "parameter section, processor type",
                           "DEC (VAX) float files cannot be rewritten; convert them with mocap.io.save first")
-    return out
+    return _Layout(proc, points, scale, frames, is_float, word, frame_bytes, start)
 
 
 def cleaned_c3d_bytes(original: bytes, trajectories: Trajectories, source_marker: np.ndarray, filled: np.ndarray,
@@ -97,8 +103,8 @@ def cleaned_c3d_bytes(original: bytes, trajectories: Trajectories, source_marker
     """
     lay = _layout(original, source)
     F, M = trajectories.n_frames, trajectories.n_markers
-    if (F, M) != (lay["frames"], lay["points"]):
-        raise FormatError(source, "data section", f"the file has {lay['frames']} frames × {lay['points']} points, "
+    if (F, M) != (lay.frames, lay.points):
+        raise FormatError(source, "data section", f"the file has {lay.frames} frames × {lay.points} points, "
                                                   f"the cleaned capture {F} × {M}")
     src = np.asarray(source_marker, dtype=np.int64)
     filled = np.asarray(filled, dtype=bool)
@@ -107,25 +113,21 @@ def cleaned_c3d_bytes(original: bytes, trajectories: Trajectories, source_marker
     _, s = resolve_units(trajectories.source_units)
     _, C = resolve_up(trajectories.source_up)
     xyz = (np.asarray(trajectories.positions, dtype=float) @ C) / s  # file axes and units
-    big = lay["proc"] == _MIPS
-    word = lay["word"]
-    n_words = lay["frame_bytes"] // word
-    if lay["float"]:
-        dt = np.dtype(">f4" if big else "<f4")
-    else:
-        dt = np.dtype(">i2" if big else "<i2")
-    chunk = np.frombuffer(original, dtype=dt, count=F * n_words, offset=lay["start"]).reshape(F, n_words)
+    big = lay.proc == _MIPS
+    n_words = lay.frame_bytes // lay.word
+    dt: np.dtype = np.dtype((">f4" if big else "<f4") if lay.is_float else (">i2" if big else "<i2"))
+    chunk = np.frombuffer(original, dtype=dt, count=F * n_words, offset=lay.start).reshape(F, n_words)
     words = chunk.copy()
     pts_in = chunk[:, :4 * M].reshape(F, M, 4)
     pts = pts_in.copy()
     rows = np.arange(F)[:, None]
     measured = src >= 0
     pts[measured] = pts_in[rows, np.clip(src, 0, M - 1)][measured]
-    scale_mag = abs(lay["scale"])
+    scale_mag = abs(lay.scale)
     res_steps = np.clip(np.rint(np.nan_to_num(np.asarray(uncertainty, float) / s / scale_mag, nan=255.0)), 1, 255)
     fill = filled & ~measured & np.isfinite(xyz).all(axis=-1)
-    coords = xyz if lay["float"] else np.rint(xyz / scale_mag)
-    if not lay["float"] and np.any(np.abs(coords[fill]) > 32767):
+    coords = xyz if lay.is_float else np.rint(xyz / scale_mag)
+    if not lay.is_float and np.any(np.abs(coords[fill]) > 32767):
         raise FormatError(source, "data section", "a filled sample lies outside the INT16 range of POINT:SCALE")
     pts[fill, :3] = coords[fill]
     pts[fill, 3] = res_steps[fill]  # camera mask 0: no camera saw it
@@ -134,9 +136,7 @@ def cleaned_c3d_bytes(original: bytes, trajectories: Trajectories, source_marker
     pts[gone, 3] = -1
     words[:, :4 * M] = pts.reshape(F, 4 * M)
     out = bytearray(original)
-    out[lay["start"]:lay["start"] + F * lay["frame_bytes"]] = words.astype(dt).tobytes()
-    # the header's residual word convention: nothing else changes
-    assert len(out) == len(original) and struct.calcsize("<H") == 2
+    out[lay.start:lay.start + F * lay.frame_bytes] = words.astype(dt).tobytes()
     return bytes(out)
 
 
