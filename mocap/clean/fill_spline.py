@@ -34,7 +34,7 @@ def _polyfit(t: np.ndarray, y: np.ndarray, degree: int, t_out: np.ndarray) -> tu
     return Vo @ coef, lev, sigma
 
 
-def spline_fill_gap(x: np.ndarray, present: np.ndarray, start: int, stop: int, *, context: int = 8,
+def spline_fill_gap(x: np.ndarray, present: np.ndarray, start: int, stop: int, *, context: int = 4,
                     noise: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
     """Values ``(stop - start, 3)`` and error estimates ``(stop - start,)`` (metres) for one gap of one marker.
 
@@ -64,7 +64,7 @@ def spline_fill_gap(x: np.ndarray, present: np.ndarray, start: int, stop: int, *
 
 
 def spline_fill(positions: np.ndarray, present: np.ndarray, fillable: np.ndarray, *, max_frames: int,
-                context: int = 8, noise: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                context: int = 4, noise: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Spline-fill every gap of at most ``max_frames`` frames.
 
     Parameters
