@@ -11,6 +11,8 @@
   setup``) on a file and returns the joint positions it plays; skipped, saying why, without it.
 - ``viewer_browser``: chromium with software WebGL (SwiftShader) for the viewer's page;
   ``viewer_walk``: a 1 s synthetic walk of the ``human`` rig as BVH and C3D.
+- ``dirty_walk`` / ``cleaned_walk``: a 3 s synthetic walk with noise, gaps, swaps and spikes and its
+  truth; the same after :func:`mocap.clean.clean_trajectories`.
 - ``gl_ctx`` / ``gl``: ONE headless OpenGL context for the session, checked for errors around each test
   (``gl``). Without EGL the GL tests skip, saying why — unless ``CI`` or ``RENDER_REQUIRE_GL`` is set,
   where a missing context fails.
@@ -226,3 +228,23 @@ def viewer_walk(tmp_path_factory) -> dict:
     save(motion, bvh)
     save(rig.markers.to_trajectories(motion.q, motion.rate), c3d)
     return {"bvh": bvh, "c3d": c3d, "motion": motion, "rig": rig, "folder": folder}
+
+
+@pytest.fixture(scope="session")
+def dirty_walk():
+    """A 3 s synthetic walk at 120 Hz with σ 2 mm noise, 10 % gaps, 3 swaps and 12 spikes, and its truth."""
+    from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
+
+    spec = CaptureSpec(motion=MotionSpec("walk", seconds=3.0),
+                       artifacts=ArtifactSpec(noise_mm=2.0, gap_fraction=0.10, long_gap_share=0.3,
+                                              long_gap_seconds=(0.5, 1.0), swaps=3, spikes=12))
+    return synthesize(spec, rng=3)
+
+
+@pytest.fixture(scope="session")
+def cleaned_walk(dirty_walk):
+    """:func:`mocap.clean.clean_trajectories` of ``dirty_walk`` with its true marker set and poses."""
+    from mocap.clean import clean_trajectories
+
+    traj, truth = dirty_walk
+    return clean_trajectories(traj, marker_set=truth.subject().markers, q=truth.q)

@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from support.opensim_models import needs_opensim, run_opensim_script, shared_data
 
-from mocap.osim import marker_positions, parse_osim, read_osim
+from mocap.osim import default_coordinates, marker_positions, parse_osim, read_osim
 from mocap.osim.scaling import measurement_factor, scale_model
 from mocap.osim.writer import scaled_osim_bytes
 from retarget.opensim import OpenSimIK
@@ -43,7 +43,7 @@ print(json.dumps(out))
 
 def test_scaling_multiplies_lengths():
     model = read_osim(DATA / "subject01_simbody.osim")
-    q = model.default_q()
+    q = default_coordinates(model)
     doubled = scale_model(model, {b: np.full(3, 2.0) for b in model.bodies})
     # the pelvis sits at ground's origin translation (a coordinate, not scaled); every other length doubles
     a = marker_positions(model, q) - marker_positions(model, q)[0]
@@ -65,7 +65,7 @@ def test_written_model_reads_back_scaled(tmp_path):
     factors = {"femur_r": np.array([1.1, 1.2, 1.3]), "pelvis": np.array([0.9, 0.9, 0.9])}
     back = parse_osim(scaled_osim_bytes(src, factors))
     expected = scale_model(model, factors)
-    q = model.default_q()
+    q = default_coordinates(model)
     q[model.coordinate_index("knee_angle_r")] = -1.0
     from mocap.osim import body_origins
 
@@ -120,7 +120,7 @@ def test_scale_matches_opensims_scale_tool(trial, tmp_path):
     # OpenSim opens our file, and its markers are where our kinematics puts them
     located = json.loads(run_opensim_script(OPEN_SCRIPT, str(ours)).splitlines()[-1])
     model = read_osim(ours)
-    mine = marker_positions(model, model.default_q())
+    mine = marker_positions(model, default_coordinates(model))
     for i, m in enumerate(model.markers):
         np.testing.assert_allclose(located[m.name], mine[i], atol=1e-6, err_msg=m.name)
 

@@ -22,6 +22,7 @@ from mocap.osim import (
     apply_couplers,
     body_origins,
     body_transforms,
+    default_coordinates,
     marker_positions,
     parse_osim,
     read_osim,
@@ -106,7 +107,7 @@ def test_the_example_models_load(name):
 def test_the_scaled_model_has_its_markers_and_the_knee_translates_with_its_angle():
     model = read_osim(DATA / "subject01_simbody.osim")
     assert len(model.markers) == 39
-    q = model.default_q()
+    q = default_coordinates(model)
     i = model.coordinate_index("knee_angle_r")
     tibia = model.bodies.index("tibia_r")
     femur = model.bodies.index("femur_r")

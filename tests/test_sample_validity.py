@@ -86,6 +86,7 @@ def test_injected_into_opensim_subject01(seed):
                          + [DATA / "opensim/subject01_static.trc", DATA / "opensim/subject01_walk1.trc"],
                          ids=lambda p: p.name)
 @pytest.mark.filterwarnings("ignore::mocap.errors.FormatWarning")  # a TRC whose times overrule its DataRate
+@pytest.mark.filterwarnings("ignore::mocap.errors.FrameWarning")  # walking5's Z-up data in Y-up TRCs
 def test_clean_real_files_have_no_false_positives(path):
     t = load(path)
     v = detect_invalid_samples(t.positions, names=t.names, rate=t.rate)

@@ -2,7 +2,7 @@
 
 >>> from mocap.osim import read_osim, marker_positions
 >>> model = read_osim("subject01_simbody.osim")                          # doctest: +SKIP
->>> marker_positions(model, model.default_q()).shape                     # doctest: +SKIP
+>>> marker_positions(model, default_coordinates(model)).shape                     # doctest: +SKIP
 (39, 3)
 """
 
@@ -11,6 +11,7 @@ from mocap.osim.kinematics import (
     apply_couplers,
     body_origins,
     body_transforms,
+    default_coordinates,
     joint_transforms,
     marker_positions,
     rotation_about_axis,
@@ -43,6 +44,7 @@ __all__ = [
     "apply_couplers",
     "body_origins",
     "body_transforms",
+    "default_coordinates",
     "joint_transforms",
     "marker_positions",
     "parse_osim",

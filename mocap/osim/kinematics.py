@@ -17,6 +17,7 @@ __all__ = [
     "apply_couplers",
     "body_origins",
     "body_transforms",
+    "default_coordinates",
     "joint_transforms",
     "marker_positions",
     "rotation_about_axis",
@@ -116,3 +117,8 @@ def marker_positions(model: OsimModel, q: np.ndarray) -> np.ndarray:
     local = np.array([m.location for m in model.markers]).reshape(-1, 3)
     Tm = T[..., bodies, :, :]  # (..., M, 4, 4)
     return np.einsum("...mij,mj->...mi", Tm[..., :3, :3], local) + Tm[..., :3, 3]
+
+
+def default_coordinates(model: OsimModel) -> np.ndarray:
+    """Default values of all coordinates ``(C,)`` (radians or metres), couplers applied."""
+    return apply_couplers(model, np.array([c.default for c in model.coordinates]))

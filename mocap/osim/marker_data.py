@@ -15,7 +15,7 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.errors import FormatError
-from mocap.io import trc
+from mocap.io import load, trc
 from mocap.io.textfile import read_source
 from mocap.markers import Trajectories
 from mocap.units import zup_from_up
@@ -73,8 +73,6 @@ def read_marker_data(path: str | Path, up: str = "Y") -> MarkerData:
     if path.suffix.lower() == ".trc":
         traj = read_trc_rows(path)
     else:
-        from mocap.io import load
-
         loaded = load(path)
         if not isinstance(loaded, Trajectories):
             raise FormatError(path, None, "not a marker file (expected trajectories, e.g. TRC or C3D)")

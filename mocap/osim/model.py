@@ -175,12 +175,6 @@ class OsimModel:
             raise KeyError(f"no coordinate {name!r} in model {self.name!r}; coordinates: {', '.join(names)}")
         return names.index(name)
 
-    def default_q(self) -> np.ndarray:
-        """Default values of all coordinates ``(C,)`` (couplers applied)."""
-        from mocap.osim.kinematics import apply_couplers
-
-        return apply_couplers(self, np.array([c.default for c in self.coordinates]))
-
     @property
     def is_rotational(self) -> np.ndarray:
         """``(C,)`` bool: coordinates that ``.mot`` files store in degrees."""

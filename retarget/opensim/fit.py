@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from mocap.errors import SpecificationError
+from mocap.io import mot
 from mocap.markers import Trajectories
 from mocap.osim.marker_data import marker_data_from_trajectories, read_marker_data
 from mocap.osim.model import OsimModel
@@ -96,8 +97,6 @@ def fit_opensim(trial: str | Path | Trajectories | None = None, *, model: str | 
 def coordinate_file_values(model: OsimModel, path: str | Path, times: np.ndarray) -> dict[str, np.ndarray]:
     """A coordinate file's values (``.mot``/``.sto``; radians, metres) at ``times``, linearly
     interpolated, for coordinate tasks whose ``value_type`` is ``from_file``."""
-    from mocap.io import mot
-
     translational = [c.name for c in model.coordinates if c.motion_type != "rotational"]
     table = mot.read(path)
     present = [n for n in translational if n in table.names]

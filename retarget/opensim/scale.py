@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 
 from mocap.errors import SpecificationError
-from mocap.osim.kinematics import body_transforms, marker_positions
+from mocap.osim.kinematics import body_transforms, default_coordinates, marker_positions
 from mocap.osim.marker_data import read_marker_data
 from mocap.osim.model import Marker, OsimModel
 from mocap.osim.reader import read_marker_set, read_osim
@@ -81,7 +81,7 @@ def with_marker_set(model: OsimModel, markers: list[Marker]) -> OsimModel:
 def scale_factors(model: OsimModel, setup: ScaleSetup, trial: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Per-body factors (3,) from the setup's measurements and manual scales, in its scaling order;
     ``trial`` maps marker names to their positions over the scaler's frames, (F, 3) metres."""
-    positions = marker_positions(model, model.default_q())
+    positions = marker_positions(model, default_coordinates(model))
     at = {m.name: positions[i] for i, m in enumerate(model.markers)}
     factors: dict[str, np.ndarray] = {}
     for step in setup.order:
