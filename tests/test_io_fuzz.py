@@ -1,15 +1,17 @@
-"""Every real file, mutated 500 times with a fixed seed, loads or raises FormatError — nothing else.
+"""Mutated files load or raise one FormatError naming the file and a place — nothing else.
 
-Mutations: byte flips (half of them in the header / hierarchy / parameter section, where structure
-lives), truncations, insertions (random bytes or a copied chunk of the file), deletions, digit changes
-and header count inflation (TRC NumFrames/NumMarkers, BVH Frames/CHANNELS, MOT nRows, C3D header words,
-parameter-block counts and parameter values). Readers are bounded by construction (no recursion, no
-allocation before a count is checked against the file size); the test also bounds each call's time.
+Default suite: :data:`N_PER_FORMAT` mutations per format (C3D, BVH, TRC, MOT, glTF, GLB) of small files
+the project writes (and the real MOT), each call under a :data:`MAX_SECONDS_PER_CALL` alarm. Slow suite:
+every real file in tests/data, :data:`N_MUTATIONS` times. The mutation kinds are
+:data:`mocap.io.fuzzing.MUTATION_KINDS` (bit flips, byte changes, truncation, insertion, chunk
+duplication, deletion, digit changes, count inflation, extreme numbers, and for glTF/GLB structural
+JSON mutations, buffer values and GLB chunk headers). ``bench/fuzz.py`` runs ten thousand per format
+in worker processes with time and memory limits.
 """
 
 from __future__ import annotations
 
-import re
+import signal
 import time
 import zlib
 from collections import Counter
@@ -20,6 +22,7 @@ import pytest
 
 from mocap.errors import FormatError
 from mocap.io import CoordinateTable, parse_bytes
+from mocap.io.fuzzing import MUTATION_KINDS, mutate, names_place
 from mocap.markers import Trajectories
 from mocap.motion import Motion
 
@@ -31,88 +34,63 @@ FILES = sorted(
 N_MUTATIONS = 500
 MAX_SECONDS_PER_CALL = 5.0
 MAX_SECONDS_PER_FILE = 120.0  # ~15 s on a loaded 2-core machine for the largest file
-KINDS = {".c3d": Trajectories, ".trc": Trajectories, ".bvh": Motion, ".mot": CoordinateTable}
-
-_COUNTS = {
-    ".bvh": re.compile(rb"(Frames:\s*)(\d+)|(CHANNELS\s+)(\d+)"),
-    ".trc": re.compile(rb"^()(\S+)\t\S+\t\s*(\d+)\t(\d+)", re.M),
-    ".mot": re.compile(rb"(nRows=)(\d+)|(nColumns=)(\d+)"),
-}
+KINDS = {".c3d": Trajectories, ".trc": Trajectories, ".bvh": Motion, ".mot": CoordinateTable, ".gltf": Motion,
+         ".glb": Motion}
+#: Mutations per format in the default suite (~1-10 ms each).
+N_PER_FORMAT = {".c3d": 300, ".bvh": 300, ".trc": 300, ".mot": 300, ".gltf": 300, ".glb": 300}
+REAL_SMALL = {".mot": ["opensim/subject01_walk1_ik_reference.mot"]}
 
 
-def _structure_end(data: bytes, ext: str) -> int:
-    """Bytes holding the structure: C3D header + parameters, the text formats' header."""
-    if ext == ".c3d":
-        return min(len(data), max(512, (data[0] - 1 + data[(data[0] - 1) * 512 + 2]) * 512))
-    for marker in (b"MOTION", b"endheader"):
-        k = data.find(marker)
-        if k >= 0:
-            return k + 200
-    return min(len(data), 4000)
+def _alarm(signum, frame):
+    raise TimeoutError(f"a reader call took over {MAX_SECONDS_PER_CALL} s")
 
 
-def _inflate_number(old: bytes, rng: np.random.Generator) -> bytes:
-    n = int(old)
-    choice = rng.integers(5)
-    return str([n + 1, n * 10 + 7, 10**12, max(n - 1, 0), 2**31][choice]).encode()
+def fuzz(data: bytes, ext: str, name: str, rng: np.random.Generator, n: int) -> tuple[Counter, float]:
+    """``n`` mutations of ``data`` read back: outcome counts by kind, and the slowest call (s)."""
+    outcome: Counter = Counter()
+    slowest = 0.0
+    previous = signal.signal(signal.SIGALRM, _alarm)
+    try:
+        for k in range(n):
+            kind, mutated = mutate(data, rng, ext)
+            t0 = time.perf_counter()
+            signal.setitimer(signal.ITIMER_REAL, MAX_SECONDS_PER_CALL)
+            try:
+                obj = parse_bytes(mutated, ext, source=name)
+            except FormatError as exc:
+                assert names_place(exc, name), (k, kind, str(exc))
+                outcome[f"{kind}:error"] += 1
+            except Exception as exc:  # noqa: BLE001 - any other exception is the failure reported
+                pytest.fail(f"{name}: mutation {k} ({kind}) raised {type(exc).__name__}: {exc}")
+            else:
+                assert isinstance(obj, KINDS[ext])
+                outcome[f"{kind}:ok"] += 1
+            finally:
+                signal.setitimer(signal.ITIMER_REAL, 0)
+            slowest = max(slowest, time.perf_counter() - t0)
+    finally:
+        signal.signal(signal.SIGALRM, previous)
+    return outcome, slowest
 
 
-def mutate(data: bytes, rng: np.random.Generator, ext: str) -> tuple[str, bytes]:
-    """One random mutation of ``data``: ``(kind, mutated bytes)``."""
-    b = bytearray(data)
-    size = len(b)
-    head = _structure_end(data, ext)
-    kind = ["flip", "flip", "truncate", "insert", "delete", "digit", "inflate"][rng.integers(7)]
-    if kind == "flip":
-        for _ in range(int(rng.integers(1, 5))):
-            pos = int(rng.integers(head)) if rng.random() < 0.5 else int(rng.integers(size))
-            b[pos] ^= int(rng.integers(1, 256))
-        return kind, bytes(b)
-    if kind == "truncate":
-        cut = int(rng.integers(head)) if rng.random() < 0.5 else int(rng.integers(size))
-        if rng.random() < 0.05:
-            cut = 0
-        return kind, bytes(b[:cut])
-    if kind == "insert":
-        pos = int(rng.integers(size + 1))
-        if rng.random() < 0.5:
-            ins = rng.integers(0, 256, size=int(rng.integers(1, 9)), dtype=np.uint8).tobytes()
-        else:
-            start = int(rng.integers(size))
-            ins = data[start:start + int(rng.integers(1, 200))]
-        return kind, bytes(b[:pos]) + ins + bytes(b[pos:])
-    if kind == "delete":
-        pos = int(rng.integers(size))
-        return kind, bytes(b[:pos] + b[pos + int(rng.integers(1, 64)):])
-    if kind == "digit":
-        region = head if rng.random() < 0.5 else size
-        digits = np.flatnonzero(np.isin(np.frombuffer(data[:region], dtype=np.uint8), np.frombuffer(b"0123456789", np.uint8)))
-        if digits.size == 0:
-            return "flip", bytes(b[:-1])
-        pos = int(rng.choice(digits))
-        b[pos] = int(rng.choice(np.frombuffer(b"0123456789-.e", dtype=np.uint8)))
-        return kind, bytes(b)
-    # inflate: declare more than the file holds
-    if ext == ".c3d":
-        pb = data[0]
-        targets = [2, 4, 6, 8, 16, 18] + [(pb - 1) * 512 + 2] * 2
-        params = [m.end() for m in re.finditer(rb"USED|FRAMES|LABELS|ACTUAL_END_FIELD|RATE|SCALE", data[:head])]
-        pos = int(rng.choice(targets + [p + int(rng.integers(2, 8)) for p in params]))
-        if pos == (pb - 1) * 512 + 2:
-            b[pos] = int(rng.choice([255, b[pos] + 1, 0]))
-        else:
-            word = int.from_bytes(b[pos:pos + 2], "little")
-            new = int(rng.choice([0xFFFF, 0x7FFF, min(word * 16 + 1, 0xFFFF), word + 1]))
-            b[pos:pos + 2] = new.to_bytes(2, "little")
-        return kind, bytes(b)
-    matches = list(_COUNTS[ext].finditer(data[:head]))
-    if not matches:
-        return "truncate", bytes(b[: size // 2])
-    m = matches[int(rng.integers(len(matches)))]
-    groups = [g for g in range(1, (m.re.groups or 0) + 1) if m.group(g) is not None and m.group(g).isdigit()]
-    g = int(rng.choice(groups))
-    s, e = m.span(g)
-    return kind, bytes(b[:s]) + _inflate_number(m.group(g), rng) + bytes(b[e:])
+@pytest.mark.parametrize("ext", list(N_PER_FORMAT))
+def test_every_reader_refuses_mutations_with_a_placed_format_error(ext, written_samples):
+    seeds = [(n, d) for n, d in written_samples.items() if n.endswith(ext)]
+    seeds += [(Path(r).name, (DATA / r).read_bytes()) for r in REAL_SMALL.get(ext, [])]
+    rng = np.random.default_rng(zlib.crc32(ext.encode()))
+    total: Counter = Counter()
+    n = N_PER_FORMAT[ext]
+    for i, (name, data) in enumerate(seeds):
+        share = n // len(seeds) + (i < n % len(seeds))
+        outcome, slowest = fuzz(data, ext, name, rng, share)
+        assert slowest < MAX_SECONDS_PER_CALL
+        total += outcome
+    assert sum(total.values()) == n
+    errors = sum(v for key, v in total.items() if key.endswith(":error"))
+    assert errors > n // 5, dict(total)  # the mutations do reach the checks
+    kinds = {key.split(":")[0] for key in total}
+    expected = set(MUTATION_KINDS) if ext in (".gltf", ".glb") else set(list(MUTATION_KINDS)[:9])
+    assert len(kinds) >= len(expected) - 2, sorted(expected - kinds)  # (a kind may fall back to another)
 
 
 @pytest.mark.slow
@@ -122,25 +100,8 @@ def test_mutations_raise_only_format_error(rel):
     ext = path.suffix.lower()
     data = path.read_bytes()
     rng = np.random.default_rng(zlib.crc32(rel.encode()))
-    outcome: Counter = Counter()
-    slowest = 0.0
     start = time.perf_counter()
-    for k in range(N_MUTATIONS):
-        kind, mutated = mutate(data, rng, ext)
-        t0 = time.perf_counter()
-        try:
-            obj = parse_bytes(mutated, ext, source=path.name)
-        except FormatError as exc:
-            assert exc.path is not None and exc.path.name == path.name, (k, kind, str(exc))
-            assert exc.place, (k, kind, str(exc))
-            assert str(exc).startswith(f"{path.name}, "), str(exc)
-            outcome[f"{kind}:error"] += 1
-        except Exception as exc:  # pragma: no cover - the failure message is the point
-            pytest.fail(f"{rel}: mutation {k} ({kind}) raised {type(exc).__name__}: {exc}")
-        else:
-            assert isinstance(obj, KINDS[ext])
-            outcome[f"{kind}:ok"] += 1
-        slowest = max(slowest, time.perf_counter() - t0)
+    outcome, slowest = fuzz(data, ext, path.name, rng, N_MUTATIONS)
     total = time.perf_counter() - start
     assert sum(outcome.values()) == N_MUTATIONS
     assert slowest < MAX_SECONDS_PER_CALL, f"{rel}: one call took {slowest:.2f} s"
@@ -151,8 +112,20 @@ def test_mutations_raise_only_format_error(rel):
           f"{errors} FormatError, {N_MUTATIONS - errors} loaded")
 
 
-def test_mutator_is_deterministic():
-    data = (DATA / "real/bvh/bvhpython_test_mocapbank.bvh").read_bytes()
-    a = [mutate(data, np.random.default_rng(1), ".bvh") for _ in range(3)]
-    b = [mutate(data, np.random.default_rng(1), ".bvh") for _ in range(3)]
-    assert a == b
+def test_mutator_is_deterministic(written_samples):
+    for data, ext in [((DATA / "real/bvh/bvhpython_test_mocapbank.bvh").read_bytes(), ".bvh"),
+                      (written_samples["written_mesh.glb"], ".glb")]:
+        a = [mutate(data, np.random.default_rng([1, k]), ext) for k in range(40)]
+        b = [mutate(data, np.random.default_rng([1, k]), ext) for k in range(40)]
+        assert a == b
+        assert sum(m != data for _, m in a) >= 35  # nearly every draw changes the file
+
+
+@pytest.mark.parametrize("place, ok", [("line 7", True), ("byte 12", True), ("/accessors/3/count", True),
+                                       ("/nodes/5/children/0", True), ("parameter POINT:RATE", True),
+                                       ("header (block 1), byte 2", True), ("group X (byte 778)", True),
+                                       ("nodes", False), ("HIERARCHY", False), ("Frame Time", False),
+                                       ("", False), (None, False)])
+def test_the_place_check_can_fail(place, ok):
+    assert names_place(FormatError("walk.gltf", place, "a problem"), "walk.gltf") is ok
+    assert not names_place(FormatError("other.gltf", "line 7", "a problem"), "walk.gltf")

@@ -143,7 +143,7 @@ def parse(data: bytes, *, source: Source = None, units: str | float = "auto", up
     nodes = _parse_hierarchy(lines[:motion_line], source)
     n_channels = sum(len(n.channels) for n in nodes)
     if n_channels == 0:
-        raise FormatError(source, "HIERARCHY", "the hierarchy declares no channels")
+        raise FormatError(source, f"line {nodes[0].line}", "the hierarchy declares no channels")
     frame_time, values = _parse_motion(lines, motion_line, n_channels, source)
 
     # units, from the rest skeleton drawn by the OFFSETs
@@ -184,14 +184,12 @@ def parse(data: bytes, *, source: Source = None, units: str | float = "auto", up
         skeleton = Skeleton(tuple(names), parents, offsets, None, tuple(joint_dofs),
                             name=Path(str(source)).stem if source is not None else "bvh")
     except SpecificationError as exc:
-        raise FormatError(source, "HIERARCHY", str(exc)) from None
+        raise FormatError(source, f"line {nodes[0].line}", f"the HIERARCHY: {exc}") from None
 
     q = values * scale
     rc = np.array(rot_cols, dtype=np.int64)
     q[:, rc] = np.deg2rad(values[:, rc])
-    rate = 1.0 / frame_time
-    if not math.isfinite(rate):
-        raise FormatError(source, "Frame Time", f"frame time {frame_time!r} is too small")
+    rate = 1.0 / frame_time  # finite: _parse_motion refused tiny frame times
     meta = {
         "source_format": "bvh",
         "source_units": unit_name,
@@ -374,6 +372,8 @@ def _parse_motion(lines: list[str], motion_line: int, n_channels: int, source: S
     frame_time = parse_float(m.group(1), source, f"line {k + 1}", "Frame Time")
     if frame_time <= 0:
         raise FormatError(source, f"line {k + 1}", f"Frame Time must be positive, found {m.group(1)!r}")
+    if not math.isfinite(1.0 / frame_time):
+        raise FormatError(source, f"line {k + 1}", f"frame time {frame_time!r} is too small")
     first = k + 1
     rows = [i for i in range(first, len(lines)) if lines[i].strip()]
     if len(rows) != frames:

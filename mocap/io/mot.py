@@ -27,8 +27,10 @@ from mocap.atomic import atomic_write_bytes
 from mocap.errors import FormatError, SpecificationError
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
 
-__all__ = ["CoordinateTable", "read", "parse", "write", "to_text", "is_translation_name"]
+__all__ = ["MAX_ABS_VALUE", "CoordinateTable", "read", "parse", "write", "to_text", "is_translation_name"]
 
+#: Largest magnitude of a time (s) or value (rad, m, or the file's unit) read: larger is corruption.
+MAX_ABS_VALUE = 1e9
 _TRANSLATION = re.compile(r".*_t[xyz]$", re.IGNORECASE)
 
 
@@ -119,11 +121,13 @@ def parse(data: bytes, *, source: Source = None, translations: Iterable[str] | N
     if end is None:
         raise FormatError(source, f"line {len(lines)}", "no 'endheader' line")
     keys: dict[str, str] = {}
+    key_line: dict[str, str] = {}  # key -> "line N", for messages
     free: list[str] = []
-    for ln in lines[:end]:
+    for n, ln in enumerate(lines[:end]):
         if "=" in ln:
-            k, _, v = ln.partition("=")
-            keys[k.strip()] = v.strip()
+            key, _, v = ln.partition("=")
+            keys[key.strip()] = v.strip()
+            key_line[key.strip()] = f"line {n + 1}"
         elif ln.strip():
             free.append(ln.strip())
     name = free[0] if free else "Coordinates"
@@ -141,17 +145,17 @@ def parse(data: bytes, *, source: Source = None, translations: Iterable[str] | N
         raise FormatError(source, f"line {k + 1}", "column names must be non-empty and unique")
     ncol = len(columns)
     if "nColumns" in keys:
-        declared = parse_int(keys["nColumns"], source, "header nColumns", "nColumns")
+        declared = parse_int(keys["nColumns"], source, key_line["nColumns"], "nColumns")
         if declared != ncol:
             raise FormatError(source, f"line {k + 1}", f"nColumns={declared} but the name row has {ncol} columns")
     rows = [i for i in range(k + 1, len(lines)) if lines[i].strip()]
     if "nRows" in keys:
-        declared = parse_int(keys["nRows"], source, "header nRows", "nRows")
+        declared = parse_int(keys["nRows"], source, key_line["nRows"], "nRows")
         if declared != len(rows):
-            raise FormatError(source, "header nRows", f"nRows={declared} but the file holds {len(rows)} data rows")
+            raise FormatError(source, key_line["nRows"], f"nRows={declared} but the file holds {len(rows)} data rows")
     degrees_text = keys.get("inDegrees", "no").strip().lower()
     if degrees_text not in ("yes", "no"):
-        raise FormatError(source, "header inDegrees", f"inDegrees must be yes or no, found {degrees_text!r}")
+        raise FormatError(source, key_line["inDegrees"], f"inDegrees must be yes or no, found {degrees_text!r}")
     in_degrees = degrees_text == "yes"
     if rows:
         body = "\n".join(lines[i] for i in rows)
@@ -170,10 +174,11 @@ def parse(data: bytes, *, source: Source = None, translations: Iterable[str] | N
                 for c, t in enumerate(toks):
                     parse_float(t, source, f"line {i + 1}", f"column {columns[c]!r}", finite=False)
             raise FormatError(source, f"line {rows[0] + 1}", "cannot read the values")
-        bad = ~np.isfinite(table)
+        bad = ~(np.abs(table) <= MAX_ABS_VALUE)  # NaN and inf too
         if bad.any():
             r, c = np.argwhere(bad)[0]
-            raise FormatError(source, f"line {rows[r] + 1}", f"column {columns[c]!r} is not a finite number")
+            raise FormatError(source, f"line {rows[r] + 1}", f"column {columns[c]!r}: {float(table[r, c])!r} is not "
+                                                             f"a finite number within ±{MAX_ABS_VALUE:g}")
     else:
         table = np.zeros((0, ncol))
     names = tuple(columns[1:])
@@ -194,10 +199,13 @@ def parse(data: bytes, *, source: Source = None, translations: Iterable[str] | N
         r = int(np.argmax(steps <= 0)) + 1
         raise FormatError(source, f"line {rows[r] + 1}", "time does not increase")
     rate = float(1.0 / np.median(steps)) if steps.size else math.nan
-    if steps.size and not math.isfinite(rate):
+    if steps.size and not (math.isfinite(rate) and rate > 0):
         raise FormatError(source, f"line {rows[1] + 1}", "time steps too small to give a frame rate")
     meta = {"source_format": "mot", "header": keys, "header_text": free}
-    return CoordinateTable(names, values, times, rate, trans, name, in_degrees, meta)
+    try:
+        return CoordinateTable(names, values, times, rate, trans, name, in_degrees, meta)
+    except SpecificationError as exc:  # every check above should have caught it; name the place anyway
+        raise FormatError(source, f"line {k + 1}", str(exc)) from None
 
 
 def write(table: CoordinateTable, path: str | Path, **options) -> None:
