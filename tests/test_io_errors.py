@@ -345,6 +345,29 @@ def test_mot_errors(old, new, match):
     raises_at(data, ".mot", match=match)
 
 
+def tiny_mot(times) -> bytes:
+    head = f"Coordinates\nversion=1\nnRows={len(times)}\nnColumns=2\ninDegrees=yes\nendheader\ntime\tknee\n"
+    return (head + "".join(f"{t}\t1.0\n" for t in times)).encode()  # data from line 8
+
+
+@pytest.mark.parametrize("times, line, match", [
+    ([0, 1e308], 9, "column 'time'"), ([-1e308, 1e308], 8, "column 'time'"), ([1e308], 8, "within"),
+    ([-1e308, 0], 8, "column 'time'"), ([0, "nan"], 9, "not a finite number"), ([0, "-inf"], 9, "finite"),
+    ([0, 1e-320], 9, "time steps too small"), ([0, 1, 1], 10, "does not increase"),
+])
+def test_mot_extreme_times_name_the_file_and_line(times, line, match):
+    assert mot.parse(tiny_mot([0, 0.5, 1])).rate == 2.0
+    err = raises_at(tiny_mot(times), ".mot", match=match)
+    assert err.place == f"line {line}", str(err)
+
+
+def test_mot_header_errors_name_the_header_line():
+    err = raises_at(MOT.read_bytes().replace(b"nRows=73", b"nRows=74", 1), ".mot")
+    assert err.place == "line 3"
+    err = raises_at(MOT.read_bytes().replace(b"inDegrees=yes", b"inDegrees=maybe", 1), ".mot")
+    assert err.place == "line 5"
+
+
 def test_mot_translations_option_and_radians():
     table = mot.read(MOT, translations=["pelvis_tx"])
     assert list(np.array(table.names)[table.is_translation]) == ["pelvis_tx"]

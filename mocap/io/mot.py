@@ -198,7 +198,8 @@ def parse(data: bytes, *, source: Source = None, translations: Iterable[str] | N
     if steps.size and np.any(steps <= 0):
         r = int(np.argmax(steps <= 0)) + 1
         raise FormatError(source, f"line {rows[r] + 1}", "time does not increase")
-    rate = float(1.0 / np.median(steps)) if steps.size else math.nan
+    with np.errstate(over="ignore", divide="ignore"):  # a subnormal step gives inf, refused below
+        rate = float(1.0 / np.median(steps)) if steps.size else math.nan
     if steps.size and not (math.isfinite(rate) and rate > 0):
         raise FormatError(source, f"line {rows[1] + 1}", "time steps too small to give a frame rate")
     meta = {"source_format": "mot", "header": keys, "header_text": free}
