@@ -119,6 +119,8 @@ def _check_structure(data: bytes, source: Source) -> tuple[int, int, int]:
         if name_end + 2 > end:
             raise FormatError(source, f"parameter section, byte {pos}", "a record name runs past the section's end")
         name = data[pos + 2:name_end].decode("latin-1").upper()
+        if not name.isprintable():  # a damaged name must not put control characters into the message
+            name = ascii(name)
         where = (f"parameter {group_names.get(abs(gid), f'group {abs(gid)}')}:{name} (byte {pos})" if gid > 0
                  else f"group {name} (byte {pos})")
         if gid < 0:

@@ -20,6 +20,7 @@ from __future__ import annotations
 import numbers
 import os
 import stat
+import warnings
 from pathlib import Path
 from typing import NamedTuple
 
@@ -289,7 +290,10 @@ def _skeleton(doc: Document, anim: dict, t: np.ndarray, source: Source) -> tuple
                 Rt = pre_R @ Rt
             rel = np.einsum("ba,fbc->fac", R, Rt)  # rest⁻¹ · animated
             dofs += [Dof(f"{names[i]}_{ax}rotation", ROTATION, tuple(np.eye(3)["XYZ".index(ax)])) for ax in "ZXY"]
-            cols.append(np.unwrap(euler_from_matrix("ZXY", rel), axis=0))
+            with warnings.catch_warnings():  # at gimbal lock the angles are still a valid triple
+                warnings.filterwarnings("ignore", "Gimbal lock detected", UserWarning)
+                euler = euler_from_matrix("ZXY", rel)
+            cols.append(np.unwrap(euler, axis=0))
         columns[names[i]] = cols
         rows.append((names[i], None if root else names[p], off, R, dofs))
     try:
