@@ -12,7 +12,21 @@ import pytest
 
 import mocap.io
 from mocap.errors import FormatError, SpecificationError
-from mocap.io import bvh, c3d, load, mot, parse_bytes, save, trc
+from mocap.io import (
+    bvh,
+    c3d,
+    fuzzing,
+    fuzzing_gltf,
+    gltf_buffers,
+    gltf_container,
+    gltf_read,
+    gltf_validate,
+    load,
+    mot,
+    parse_bytes,
+    save,
+    trc,
+)
 from mocap.markers import Trajectories
 
 DATA = Path(__file__).parent / "data"
@@ -39,7 +53,7 @@ def raises_at(data: bytes, ext: str, place: str | None = None, *, match: str | N
 def test_all_names_exist():
     for name in mocap.io.__all__:
         assert hasattr(mocap.io, name), name
-    for module in (bvh, c3d, mot, trc):
+    for module in (bvh, c3d, mot, trc, gltf_read, gltf_container, gltf_validate, gltf_buffers, fuzzing, fuzzing_gltf):
         for name in module.__all__:
             assert hasattr(module, name), (module.__name__, name)
 
@@ -375,3 +389,16 @@ def test_mot_translations_option_and_radians():
         mot.read(MOT, translations=["nope"])
     rad = mot.parse(MOT.read_bytes().replace(b"inDegrees=yes", b"inDegrees=no"))
     assert rad.column("pelvis_tilt")[0] == pytest.approx(4.84455933)
+
+
+def test_a_damaged_c3d_group_name_is_escaped_in_the_place(written_samples):
+    from mocap.io.fuzzing import names_place
+
+    data = bytearray(written_samples["written.c3d"])
+    pos = (data[0] - 1) * 512 + 4  # the first parameter record: name length, group id, name, offset
+    n = data[pos]
+    data[pos + 2] = ord("\n")
+    data[pos + 2 + n:pos + 4 + n] = (0x7FFF).to_bytes(2, "little")  # points past the section
+    err = raises_at(bytes(data), ".c3d", match="runs past the parameter section")
+    assert "\n" not in str(err) and "\\n" in err.place
+    assert names_place(err, "bad.c3d")
