@@ -31,7 +31,8 @@ KINDS = {
     "json_number": "a number (rotation, translation, matrix, scale, rate) made 0, huge, NaN or infinite",
     "buffer": "float32 values in the buffer (key times, quaternions, translations) made 1e9, 1e30, -1, inf, nan, "
               "3e38, 0 or random",
-    "container": "a GLB header or chunk header word (magic, version, length, chunk length, chunk type) changed",
+    "container": "a GLB header or chunk header word (magic, version, length, chunk length, chunk type) changed "
+                 "(a .gltf has no container: it is cut in half instead)",
 }
 
 _INDEX_KEYS = {"buffer", "bufferView", "input", "output", "sampler", "node", "mesh", "skin", "scene",
