@@ -330,3 +330,19 @@ def test_json_text_errors_name_the_byte():
     js = b'{"asset": 1,}   '  # in a GLB the offset counts from the file's start: 20 + 12
     raw = b"glTF" + struct.pack("<II", 2, 20 + len(js)) + struct.pack("<I", len(js)) + b"JSON" + js
     refused(raw, "byte 32", "not JSON", ext=".glb")
+
+
+def test_normalized_integer_rotations_are_decoded():
+    """The specification lets rotation outputs be normalised shorts: c / 32767."""
+    q16 = np.round(QUATS.astype(float) * 32767).astype("<i2")
+    data = np.asarray([0.0, 1.0], "<f4").tobytes() + q16.tobytes()
+    doc = document(data)
+    doc["bufferViews"] = [{"buffer": 0, "byteOffset": 0, "byteLength": 8}, {"buffer": 0, "byteOffset": 8, "byteLength": 16}]
+    doc["accessors"][0]["count"] = 2
+    doc["accessors"][1].update(count=2, componentType=5122, normalized=True)
+    motion = parse_bytes(json.dumps(doc).encode(), ".gltf", source="q16.gltf")
+    np.testing.assert_allclose(motion.q[:, 0], np.linspace(0, 1, 11), atol=1e-4)
+    doc["accessors"][1]["normalized"] = False
+    refused(doc, "/accessors/1/componentType", "normalized 5120-5123")
+    refused(changed("/accessors/1/normalized", True), "/accessors/1/normalized", "cannot be normalized")
+    refused(changed("/accessors/1/normalized", 1), "/accessors/1/normalized", "expected a boolean")

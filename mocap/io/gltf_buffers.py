@@ -126,7 +126,7 @@ class Buffers:
             os.close(fd)
 
     def accessor(self, index: int) -> np.ndarray:
-        """Accessor ``index``: its stored numbers as float64 ``(count, width)`` (cached, read-only)."""
+        """Accessor ``index``: its numbers as float64 ``(count, width)``, normalised integers decoded (cached, read-only)."""
         if index in self._arrays:
             return self._arrays[index]
         acc = self.doc.accessors[index]
@@ -146,6 +146,9 @@ class Buffers:
         raw = np.frombuffer(data, dtype=_DTYPES[acc.component_type], count=n_items, offset=start)
         rows = np.lib.stride_tricks.as_strided(raw, (acc.elements, width), (stride, size), writeable=False)
         out = np.array(rows, dtype=float)
+        if acc.normalized:  # the specification's decoding: c / max for unsigned, max(c / max, -1) for signed
+            info = np.iinfo(_DTYPES[acc.component_type])
+            out = np.maximum(out / info.max, -1.0)
         out.flags.writeable = False
         self._arrays[index] = out
         return out

@@ -57,6 +57,9 @@ MAX_RATE = 10_000.0
 MAX_FILE_BYTES = 2 * MAX_BUFFER_BYTES
 
 
+_NORMALIZED = (5120, 5121, 5122, 5123)
+
+
 class _Track(NamedTuple):
     times: np.ndarray  # (K,) seconds
     values: np.ndarray  # (K, n), or (3K, n) for CUBICSPLINE
@@ -121,9 +124,12 @@ def _track(doc: Document, buffers: Buffers, ai: int, ch_index: int, source: Sour
     width = 4 if ch.path == "rotation" else 3
     for role, index, kind in (("input", smp.input, "SCALAR"), ("output", smp.output, "VEC4" if width == 4 else "VEC3")):
         acc = doc.accessors[index]
-        if acc.component_type != FLOAT:
+        # rotations may also be normalised (u)int8/16, as the specification allows
+        quantized = role == "output" and width == 4 and acc.normalized and acc.component_type in _NORMALIZED
+        if acc.component_type != FLOAT and not quantized:
+            allowed = "float (5126), or normalized 5120-5123" if role == "output" and width == 4 else "float (5126)"
             raise FormatError(source, f"/accessors/{index}/componentType",
-                              f"the {role} of sampler {where} must be float (5126), found {acc.component_type}")
+                              f"the {role} of sampler {where} must be {allowed}, found {acc.component_type}")
         if acc.type != kind:
             raise FormatError(source, f"/accessors/{index}/type", f"the {role} of sampler {where} animating "
                                                                  f"{ch.path} must be {kind}, found {acc.type}")

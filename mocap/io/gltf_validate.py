@@ -77,6 +77,7 @@ class Accessor(NamedTuple):
     elements: int  # the accessor's count (a tuple has a count() method)
     type: str
     sparse: bool
+    normalized: bool
 
 
 class Node(NamedTuple):
@@ -242,7 +243,10 @@ def _accessors(c: _Checker, doc: dict, views: tuple[BufferView, ...]) -> tuple[A
                                              f"{offset} need {end} bytes; buffer view {view} has {bv.byte_length}")
             if (bv.byte_offset + offset) % size:
                 raise c.fail(f"{ptr}/byteOffset", "the data is not aligned to its component size")
-        out.append(Accessor(view, offset, comp, count, kind, "sparse" in a))
+        normalized = bool(c.member(a, "normalized", ptr, bool))
+        if normalized and comp in (FLOAT, 5125):
+            raise c.fail(f"{ptr}/normalized", "float and unsigned int accessors cannot be normalized")
+        out.append(Accessor(view, offset, comp, count, kind, "sparse" in a, normalized))
     return tuple(out)
 
 
