@@ -209,7 +209,7 @@ def _floor_scores(p: np.ndarray, rate: float | None) -> dict[str, float]:
     return out
 
 
-def guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *, rate: float | None = None,
+def _guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *, rate: float | None = None,
                         declared_metres_per_unit: float | None = None) -> FrameGuess:
     """Guess the up axis and unit of a marker capture.
 
@@ -275,7 +275,7 @@ def guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *
 
 
 # --- skeletons ---------------------------------------------------------------------------------------
-def guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[str], parents: Sequence[int],
+def _guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[str], parents: Sequence[int],
                          *, declared_metres_per_unit: float | None = None) -> FrameGuess:
     """Guess the up axis and unit of a skeleton from its joint positions in a standing pose.
 
@@ -342,7 +342,7 @@ def upright_problem(positions: np.ndarray, names: Sequence[str], *, read_up: str
     guess counts (a robot's unlabelled markers say nothing); the message names the evidence and the
     ``--up`` that would have read the file upright.
     """
-    g = guess_capture_frame(positions, names)
+    g = _guessed(_guess_capture_frame, positions, names)
     if g.up_confidence < 0.5 or g.up == "Z":
         return None
     # the data's up, as an axis of the file: internal = C · file, so file_up = Cᵀ · internal_up
@@ -350,3 +350,26 @@ def upright_problem(positions: np.ndarray, names: Sequence[str], *, read_up: str
     file_up = max(UP_AXES, key=lambda u: float(file_vec @ _AXIS_VECTORS[u]))
     return (f"the capture does not stand up as read ({read_up} up): the markers look {file_up} up in the file "
             f"({'; '.join(g.evidence[:2])}); read it with --up {file_up}")
+
+
+def _guessed(fn, *args, **kwargs) -> FrameGuess:
+    """``fn(*args, **kwargs)`` without numpy's floating-point warnings: a file may hold values near
+    ±1e308 (a damaged one, or an exporter's "missing"), whose products overflow to inf and lose the vote."""
+    with np.errstate(all="ignore"), _quiet():
+        return fn(*args, **kwargs)
+
+
+def guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *, rate: float | None = None,
+                        declared_metres_per_unit: float | None = None) -> FrameGuess:
+    """Guess the up axis and unit of a marker capture (see :func:`_guess_capture_frame` for the
+    parameters: ``(F, M, 3)`` file coordinates, labels, rate, the stated unit)."""
+    return _guessed(_guess_capture_frame, positions_file, names, rate=rate,
+                    declared_metres_per_unit=declared_metres_per_unit)
+
+
+def guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[str], parents: Sequence[int],
+                         *, declared_metres_per_unit: float | None = None) -> FrameGuess:
+    """Guess the up axis and unit of a skeleton in a standing pose (see :func:`_guess_skeleton_frame`:
+    ``(J, 3)`` joint origins in file coordinates, names, parents, the stated unit)."""
+    return _guessed(_guess_skeleton_frame, rest_positions_file, joint_names, parents,
+                    declared_metres_per_unit=declared_metres_per_unit)

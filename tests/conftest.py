@@ -11,6 +11,7 @@
   setup``) on a file and returns the joint positions it plays; skipped, saying why, without it.
 - ``viewer_browser``: chromium with software WebGL (SwiftShader) for the viewer's page;
   ``viewer_walk``: a 1 s synthetic walk of the ``human`` rig as BVH and C3D.
+- ``written_samples``: small files of every format as the project writes them (fuzz seeds).
 - ``dirty_walk`` / ``cleaned_walk``: a 3 s synthetic walk with noise, gaps, swaps and spikes and its
   truth; the same after :func:`mocap.clean.clean_trajectories`.
 - ``gl_ctx`` / ``gl``: ONE headless OpenGL context for the session, checked for errors around each test
@@ -248,3 +249,11 @@ def cleaned_walk(dirty_walk):
 
     traj, truth = dirty_walk
     return clean_trajectories(traj, marker_set=truth.subject().markers, q=truth.q)
+
+
+@pytest.fixture(scope="session")
+def written_samples() -> dict[str, bytes]:
+    """Small files as the project writes them (C3D, TRC, BVH, MOT, glTF, GLB), by name; ~3 s to make."""
+    from mocap.io.fuzzing import written_samples
+
+    return written_samples()

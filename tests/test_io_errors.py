@@ -12,7 +12,21 @@ import pytest
 
 import mocap.io
 from mocap.errors import FormatError, FormatWarning, FrameWarning, SpecificationError
-from mocap.io import bvh, c3d, load, mot, parse_bytes, save, trc
+from mocap.io import (
+    bvh,
+    c3d,
+    fuzzing,
+    fuzzing_gltf,
+    gltf_buffers,
+    gltf_container,
+    gltf_read,
+    gltf_validate,
+    load,
+    mot,
+    parse_bytes,
+    save,
+    trc,
+)
 from mocap.markers import Trajectories
 
 DATA = Path(__file__).parent / "data"
@@ -39,7 +53,7 @@ def raises_at(data: bytes, ext: str, place: str | None = None, *, match: str | N
 def test_all_names_exist():
     for name in mocap.io.__all__:
         assert hasattr(mocap.io, name), name
-    for module in (bvh, c3d, mot, trc):
+    for module in (bvh, c3d, mot, trc, gltf_read, gltf_container, gltf_validate, gltf_buffers, fuzzing, fuzzing_gltf):
         for name in module.__all__:
             assert hasattr(module, name), (module.__name__, name)
 
@@ -383,6 +397,29 @@ def test_mot_errors(old, new, match):
     raises_at(data, ".mot", match=match)
 
 
+def tiny_mot(times) -> bytes:
+    head = f"Coordinates\nversion=1\nnRows={len(times)}\nnColumns=2\ninDegrees=yes\nendheader\ntime\tknee\n"
+    return (head + "".join(f"{t}\t1.0\n" for t in times)).encode()  # data from line 8
+
+
+@pytest.mark.parametrize("times, line, match", [
+    ([0, 1e308], 9, "column 'time'"), ([-1e308, 1e308], 8, "column 'time'"), ([1e308], 8, "within"),
+    ([-1e308, 0], 8, "column 'time'"), ([0, "nan"], 9, "not a finite number"), ([0, "-inf"], 9, "finite"),
+    ([0, 1e-320], 9, "time steps too small"), ([0, 1, 1], 10, "does not increase"),
+])
+def test_mot_extreme_times_name_the_file_and_line(times, line, match):
+    assert mot.parse(tiny_mot([0, 0.5, 1])).rate == 2.0
+    err = raises_at(tiny_mot(times), ".mot", match=match)
+    assert err.place == f"line {line}", str(err)
+
+
+def test_mot_header_errors_name_the_header_line():
+    err = raises_at(MOT.read_bytes().replace(b"nRows=73", b"nRows=74", 1), ".mot")
+    assert err.place == "line 3"
+    err = raises_at(MOT.read_bytes().replace(b"inDegrees=yes", b"inDegrees=maybe", 1), ".mot")
+    assert err.place == "line 5"
+
+
 def test_mot_translations_option_and_radians():
     table = mot.read(MOT, translations=["pelvis_tx"])
     assert list(np.array(table.names)[table.is_translation]) == ["pelvis_tx"]
@@ -390,3 +427,16 @@ def test_mot_translations_option_and_radians():
         mot.read(MOT, translations=["nope"])
     rad = mot.parse(MOT.read_bytes().replace(b"inDegrees=yes", b"inDegrees=no"))
     assert rad.column("pelvis_tilt")[0] == pytest.approx(4.84455933)
+
+
+def test_a_damaged_c3d_group_name_is_escaped_in_the_place(written_samples):
+    from mocap.io.fuzzing import names_place
+
+    data = bytearray(written_samples["written.c3d"])
+    pos = (data[0] - 1) * 512 + 4  # the first parameter record: name length, group id, name, offset
+    n = data[pos]
+    data[pos + 2] = ord("\n")
+    data[pos + 2 + n:pos + 4 + n] = (0x7FFF).to_bytes(2, "little")  # points past the section
+    err = raises_at(bytes(data), ".c3d", match="runs past the parameter section")
+    assert "\n" not in str(err) and "\n" not in err.place  # no control character reaches the message
+    assert names_place(err, "bad.c3d")

@@ -234,8 +234,10 @@ def parse_parameters(data: bytes, source: Source) -> ParameterSection:
         if name_end + 2 > hard_end:
             raise FormatError(source, f"parameter section, byte {pos}", "a record name runs past the section's end")
         name = data[pos + 2:name_end].decode("latin-1").strip().upper()
-        where = (f"parameter {group_names.get(abs(gid), f'group {abs(gid)}')}:{name} (byte {pos})" if gid > 0
-                 else f"group {name} (byte {pos})")
+        # a damaged name must not put control characters (a newline) into the error's place
+        shown = name.encode("unicode_escape").decode("ascii") if not name.isprintable() else name
+        where = (f"parameter {group_names.get(abs(gid), f'group {abs(gid)}')}:{shown} (byte {pos})" if gid > 0
+                 else f"group {shown} (byte {pos})")
         (offset,) = struct.unpack_from(i16, data, name_end)
         if 0 < offset < 2 or offset < 0:
             raise FormatError(source, where, f"offset to the next record is {offset}")
