@@ -260,8 +260,14 @@ def _guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), 
     evidence.append(f"the lowest marker of each frame behaves like a foot on the floor along {up} "
                     f"(score {floor[up]:.2f}, next {max(floor[u] for u in UP_AXES if u != up):.2f})")
     up_conf = float(np.clip(0.5 + margin / (2.0 if named else 0.6), 0.0, 1.0))
-    if not named and margin < 0.15:
-        evidence.append("no named landmarks and little motion: the sign of the vertical is not determined")
+    if not named:
+        # without names only the floor tells up from down: the sign needs a clear difference
+        opposite = up[1:] if up.startswith("-") else f"-{up}"
+        sign_margin = floor[up] - floor[opposite]
+        if sign_margin < 0.15:
+            up_conf = min(up_conf, 0.45)
+            evidence.append("no named landmarks, and the floor does not tell up from down clearly: the sign "
+                            "of the vertical is not determined")
     axis = int(np.argmax(np.abs(_AXIS_VECTORS[up])))
     height = float(extent[axis]) if np.all(np.isfinite(extent)) else math.nan
     kind = "unknown"
