@@ -23,8 +23,12 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     left as it was.
     """
     target = Path(target)
-    target.parent.mkdir(parents=True, exist_ok=True)
-    fd, name = tempfile.mkstemp(prefix=TEMP_PREFIX, suffix=target.suffix, dir=target.parent)
+    try:
+        target.parent.mkdir(parents=True, exist_ok=True)
+        fd, name = tempfile.mkstemp(prefix=TEMP_PREFIX, suffix=target.suffix, dir=target.parent)
+    except OSError as exc:
+        _name_target(exc, target)
+        raise
     os.close(fd)
     tmp = Path(name)
     # mkstemp makes the file private (0600); outputs should get the usual permissions
@@ -32,10 +36,20 @@ def atomic_path(target: str | Path) -> Iterator[Path]:
     try:
         yield tmp
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(FileNotFoundError):
             tmp.unlink()
+        if isinstance(exc, OSError):
+            _name_target(exc, target, tmp)
         raise
+
+
+def _name_target(exc: OSError, target: Path, tmp: Path | None = None) -> None:
+    """``exc`` naming ``target`` where it named nothing, a folder on the way or the temporary file: a
+    message about a full disk or a directory in the way names the output asked for, not ``.tmp-x1y2``.
+    ``tmp`` None: the error came from making the folder or the temporary file, all on the way to ``target``."""
+    if tmp is None or exc.filename is None or str(exc.filename) in (str(tmp), str(target.parent)):
+        exc.filename, exc.filename2 = str(target), None
 
 
 def _umask() -> int:

@@ -6,6 +6,12 @@ import argparse
 import os
 import sys
 
+from retarget.cli.options import TOLERANCE_MM, bounded_int, size_argument
+
+#: Most local worker processes: a sanity bound (each worker holds its own solver and GL context; more
+#: workers than cores only compete for them).
+MAX_JOBS = 256
+
 NAME = "batch"
 HELP = "run fit → transfer → keys → render over many captures (resumable; local pool or Dask)"
 DESCRIPTION = """\
@@ -45,12 +51,15 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--rig", default="human", help="capture rig when no subject is given (default: human)")
     p.add_argument("--markerset", help="marker set file (TOML/JSON) or built-in name, e.g. gait2354")
     p.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output folder")
-    p.add_argument("--jobs", type=int, default=None, help=f"local worker processes (default: cores = {os.cpu_count()})")
+    p.add_argument("--jobs", type=bounded_int(1, MAX_JOBS), default=None,
+                   help=f"local worker processes, 1 to {MAX_JOBS} (default: cores = {os.cpu_count()})")
     p.add_argument("--scheduler", metavar="ADDRESS", help="submit clips to this Dask distributed scheduler instead")
     p.add_argument("--steps", default="fit,transfer,keys,render",
                    help="comma-separated steps to run (default: fit,transfer,keys,render)")
-    p.add_argument("--tolerance-mm", type=float, default=10.0, help="keyframe error bound (default: 10 mm)")
-    p.add_argument("--size", default="640x360", help="preview video size WxH (default: 640x360)")
+    p.add_argument("--tolerance-mm", type=TOLERANCE_MM, default=10.0,
+                   help="keyframe error bound, above 0 and at most 1000 mm (default: 10 mm)")
+    p.add_argument("--size", type=size_argument, default=(640, 360),
+                   help="preview video size WxH, even, 16 to 8192 pixels (default: 640x360)")
     p.add_argument("--force", action="store_true", help="redo every clip, even complete ones")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -62,7 +71,7 @@ def run(args: argparse.Namespace) -> int:
     from retarget.pipeline.batch import discover_clips, run_batch
 
     steps = [s.strip() for s in args.steps.split(",") if s.strip()]
-    options = {"tolerance_mm": args.tolerance_mm, "size": args.size, "rig": args.rig,
+    options = {"tolerance_mm": args.tolerance_mm, "size": f"{args.size[0]}x{args.size[1]}", "rig": args.rig,
                "markerset": args.markerset}
     subject = args.subject
     inputs = list(args.inputs)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from retarget.cli.options import add_input_options, input_options
+from retarget.cli.options import add_input_options, bounded_int, input_options, positive_float
 
 NAME = "calibrate"
 HELP = "fit the subject's segment lengths and marker offsets to a static or range-of-motion trial"
@@ -54,18 +54,19 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                         "default: the rig's own markers")
     p.add_argument("-o", "--output", required=True, metavar="SUBJECT.json", help="the calibrated subject (rig JSON)")
     p.add_argument("--report", metavar="R.json", help="write the calibration report (JSON)")
-    p.add_argument("--frames", type=int, default=200, metavar="N",
+    p.add_argument("--frames", type=bounded_int(1, 100_000), default=200, metavar="N",
                    help="frames of a moving trial used in the joint problem (default: 200)")
     mode = p.add_mutually_exclusive_group()
     mode.add_argument("--static", dest="static", action="store_true", default=None,
                       help="treat the trial as a static pose (default: decided from the motion)")
     mode.add_argument("--moving", dest="static", action="store_false", help="treat the trial as moving")
-    p.add_argument("--height", type=float, metavar="M", help="subject height in metres (default: from the markers)")
-    p.add_argument("--offset-prior", type=float, metavar="M",
+    p.add_argument("--height", type=positive_float, metavar="M",
+                   help="subject height in metres (default: from the markers)")
+    p.add_argument("--offset-prior", type=positive_float, metavar="M",
                    help="σ (m) of the markers' offsets around their nominal placement (default: 0.02; "
                         "0.04 for gait2354, whose placements come from another model)")
     sym = p.add_mutually_exclusive_group()
-    sym.add_argument("--symmetry", type=float, default=0.03, metavar="SIGMA",
+    sym.add_argument("--symmetry", type=positive_float, default=0.03, metavar="SIGMA",
                      help="σ of the relative left/right length difference (default: 0.03)")
     sym.add_argument("--no-symmetry", dest="symmetry", action="store_const", const=None,
                      help="no left/right symmetry prior")

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from retarget.cli.options import bounded_float, size_argument
+
 NAME = "demo"
 HELP = "synthesise a capture, calibrate, fit, retarget to 'game', extract keys, render a preview and a report"
 DESCRIPTION = """\
@@ -34,10 +36,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("-o", "--out", default="demo_out", metavar="DIR", help="output folder (default: demo_out)")
     p.add_argument("--motion", default="walk", choices=("walk", "run", "jump", "squat", "reach"),
                    help="the captured motion (default: walk)")
-    p.add_argument("--seconds", type=float, default=8.0, help="length of the capture (default: 8 s)")
-    p.add_argument("--rate", type=float, default=120.0, help="capture rate (default: 120 Hz)")
+    p.add_argument("--seconds", type=bounded_float(0.0, 600.0, " s"), default=8.0,
+                   help="length of the capture, at most 600 s (default: 8 s)")
+    p.add_argument("--rate", type=bounded_float(0.0, 1000.0, " Hz"), default=120.0,
+                   help="capture rate, at most 1000 Hz (default: 120 Hz)")
     p.add_argument("--target", default="game", help="target rig or .bvh (default: game)")
-    p.add_argument("--size", default="1280x720", help="video size (default: 1280x720)")
+    p.add_argument("--size", type=size_argument, default=(1280, 720),
+                   help="video size WxH, even, 16 to 8192 pixels (default: 1280x720)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the subject and the artifacts")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
@@ -46,7 +51,7 @@ def run(args: argparse.Namespace) -> int:
     from retarget.pipeline.demo import DemoOptions, run_demo
 
     opts = DemoOptions(motion=args.motion, seconds=args.seconds, rate=args.rate, target=args.target,
-                       size=args.size, seed=args.seed, progress=not args.quiet)
+                       size=f"{args.size[0]}x{args.size[1]}", seed=args.seed, progress=not args.quiet)
     summary = run_demo(args.out, opts)
     print(summary["text"])
     return 0

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from retarget.cli.options import add_input_options, bounded_float, input_options, nonneg_float
+
 NAME = "fit"
 HELP = "fit a skeleton to marker trajectories (inverse kinematics) and write the motion"
 DESCRIPTION = """\
@@ -30,11 +32,8 @@ examples:
 """
 
 
-def _mm(text: str) -> float:
-    v = float(text)
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number of millimetres, got {text}")
-    return v
+#: Millimetre options (thresholds, the robust scale): above 0 and at most 10 m.
+_mm = bounded_float(0.0, 10_000.0, " mm")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -53,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="marker error loss; huber/cauchy resist spikes (default: squared)")
     parser.add_argument("--robust-scale-mm", type=_mm, default=10.0,
                         help="scale of the robust loss, mm (default 10)")
-    parser.add_argument("--damping", type=float, default=None,
+    parser.add_argument("--damping", type=nonneg_float, default=None,
                         help="λ of the damping towards the neighbouring frames, m²/rad² (default: from the "
                              "capture's noise, 1e-3 at 2 mm)")
     parser.add_argument("--single-pass", action="store_true",
@@ -62,6 +61,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-threshold-mm", type=_mm, default=40.0, help="failing-frame max error (default 40)")
     parser.add_argument("--strict", action="store_true", help="exit 1 when any frame fails the thresholds")
     parser.add_argument("--no-compile", action="store_true", help="do not compile with gcc (slower)")
+    add_input_options(parser, what="the capture")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
 
 
@@ -95,7 +95,7 @@ def run(args: argparse.Namespace) -> int:
         raise SpecificationError(f"-o {args.output}: the fitted motion is written as .bvh")
     if args.mot and Path(args.mot).suffix.lower() not in (".mot", ".sto"):
         raise SpecificationError(f"--mot {args.mot}: expected a .mot file name")
-    traj = load(capture)
+    traj = load(capture, **input_options(capture, args.up, args.units))
     if not isinstance(traj, Trajectories):
         raise SpecificationError(f"{capture.name}: expected marker trajectories (.c3d or .trc), "
                                  f"got a {type(traj).__name__}")

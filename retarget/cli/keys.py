@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from retarget.cli.options import add_input_options, input_options
+from retarget.cli.options import TOLERANCE_MM, add_input_options, input_options, positive_float
 
 NAME = "keys"
 HELP = "reduce a motion to keyframes that stay within a joint-position tolerance"
@@ -40,8 +40,9 @@ OUTPUTS = (".gltf", ".glb", ".json", ".bvh")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("motion", help="the motion to reduce (.bvh, or any file mocap.io.load reads as a motion)")
-    parser.add_argument("--tolerance-mm", type=float, default=10.0,
-                        help="largest joint-position error allowed on any frame, in millimetres (default 10)")
+    parser.add_argument("--tolerance-mm", type=TOLERANCE_MM, default=10.0,
+                        help="largest joint-position error allowed on any frame, in millimetres, above 0 and "
+                             "at most 1000 (default 10)")
     parser.add_argument("--method", choices=("greedy", "optimal"), default="optimal",
                         help="key search (default optimal)")
     parser.add_argument("--interp", choices=("slerp", "cubic"), default="cubic",
@@ -53,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--per-joint", action="store_true", help="give every joint its own key times")
     parser.add_argument("--no-tips", action="store_true",
                         help="bound the joints only, not the tips of the rotating leaf joints")
-    parser.add_argument("--max-span-s", type=float,
+    parser.add_argument("--max-span-s", type=positive_float,
                         help="longest time between two keys, seconds (default: no limit)")
     parser.add_argument("--no-mesh", action="store_true", help="glTF: the skeleton nodes only, no bone mesh")
     parser.add_argument("--baseline", action="store_true",

@@ -5,19 +5,22 @@ Each subcommand lives in its own module under :mod:`retarget.cli` and exposes ``
 so that ``retarget --help`` is instant.
 
 Exit codes: 0 success, 1 the job ran but some of it failed (a batch with failed clips, a fit whose
-frames exceed the thresholds with ``--strict``), 2 bad input (the message says what and where).
+frames exceed the thresholds with ``--strict``), 2 bad input or an output that cannot be written (the
+message says what and where; no traceback), 141 when the reader of stdout went away (``| head``).
 """
 
 from __future__ import annotations
 
 import argparse
+import errno
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
 from mocap.errors import MocapError
 
-__all__ = ["COMMAND_MODULES", "build_parser", "main"]
+__all__ = ["COMMAND_MODULES", "WRITE_REASONS", "build_parser", "main", "write_failure"]
 
 #: Subcommand modules in the order ``--help`` lists them (the order of the pipeline).
 COMMAND_MODULES = (
@@ -77,17 +80,69 @@ def _version() -> str:
         return "0+unknown"
 
 
+#: What an OS error number means for an output, in words (the system's own text follows in brackets).
+WRITE_REASONS = {
+    errno.ENOSPC: "the disk is full",
+    errno.EDQUOT: "the disk quota is exceeded",
+    errno.EACCES: "permission denied",
+    errno.EPERM: "permission denied",
+    errno.EROFS: "the file system is read-only",
+    errno.EISDIR: "a directory of that name is in the way",
+    errno.ENOTDIR: "a part of the path is a file, not a directory",
+    errno.EEXIST: "a part of the path is a file, not a directory",
+    errno.EFBIG: "the file is too large for the file system",
+    errno.ENOENT: "no file can be created there",
+}
+
+
+def write_failure(command: str, exc: OSError) -> str:
+    """The one line printed for an OS error while a command writes its outputs.
+
+    The readers turn their own OS errors into :class:`~mocap.errors.FormatError`, so an ``OSError``
+    reaching :func:`main` comes from writing; :mod:`mocap.atomic` names the output in ``filename``.
+    """
+    code = exc.errno if isinstance(exc.errno, int) else None
+    detail = exc.strerror or (os.strerror(code) if code else str(exc))
+    reason = WRITE_REASONS.get(code or -1)
+    text = f"{reason} ({detail})" if reason else detail
+    where = f"cannot write {os.fsdecode(exc.filename)}" if isinstance(exc.filename, (str, bytes, os.PathLike)) \
+        else "cannot write an output"
+    return f"retarget {command}: error: {where}: {text}; nothing was left in its place"
+
+
+def _stdout_gone() -> int:
+    """The reader of stdout went away (``retarget info --json | head``): stop quietly, like other tools.
+
+    Python would print a BrokenPipeError traceback while flushing stdout at exit; pointing stdout at
+    /dev/null first makes that flush harmless. 141 is what a shell reports for SIGPIPE.
+    """
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), sys.stdout.fileno())
+    return 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (tests call ``main([...])``)."""
+    """Run the CLI; returns the exit code (tests call ``main([...])``).
+
+    Exit 2 for bad input (a :class:`~mocap.errors.MocapError`) and for outputs that cannot be written
+    (a full disk, a directory in the way, no permission): one line, no traceback.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
     try:
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
+        return code
     except MocapError as exc:
         print(f"retarget {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return _stdout_gone()
+    except OSError as exc:
+        print(write_failure(args.command, exc), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"retarget {args.command}: interrupted", file=sys.stderr)

@@ -9,12 +9,17 @@ from __future__ import annotations
 
 import argparse
 import math
+from collections.abc import Callable
 from pathlib import Path
 
 from mocap.errors import SpecificationError
 
-__all__ = ["INPUT_OPTIONS", "add_input_options", "input_options", "nonneg_float", "nonneg_int",
-           "positive_float", "size_argument", "units_argument"]
+__all__ = ["INPUT_OPTIONS", "MAX_FPS", "TOLERANCE_MM", "add_input_options", "bounded_float", "bounded_int",
+           "fps_argument", "input_options", "nonneg_float", "nonneg_int", "positive_float", "positive_int",
+           "size_argument", "units_argument"]
+
+#: Highest video frame rate (frames per second) a preview is written at.
+MAX_FPS = 240.0
 
 #: Which reader options apply to which file type.
 INPUT_OPTIONS = {".c3d": ("up", "units"), ".trc": ("up", "units"), ".bvh": ("up", "units"),
@@ -65,8 +70,59 @@ def nonneg_int(text: str) -> int:
     return v
 
 
+def positive_int(text: str) -> int:
+    """A whole number ≥ 1."""
+    v = nonneg_int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1, got {text}")
+    return v
+
+
+def bounded_float(low: float, high: float, unit: str = "") -> Callable[[str], float]:
+    """An argument type: a finite number in ``(low, high]`` (``unit`` names it in the message)."""
+    def parse(text: str) -> float:
+        v = positive_float(text) if low == 0 else _number(text)
+        if not low < v <= high:
+            raise argparse.ArgumentTypeError(f"must be above {low:g} and at most {high:g}{unit}, got {text}")
+        return v
+
+    parse.__name__ = f"number in ({low:g}, {high:g}]"
+    return parse
+
+
+def bounded_int(low: int, high: int) -> Callable[[str], int]:
+    """An argument type: a whole number in ``[low, high]``."""
+    def parse(text: str) -> int:
+        try:
+            v = int(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"expected a whole number, got {text!r}") from None
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"must be from {low} to {high}, got {text}")
+        return v
+
+    parse.__name__ = f"whole number in [{low}, {high}]"
+    return parse
+
+
+def _number(text: str) -> float:
+    try:
+        v = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number, got {text!r}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number, got {text}")
+    return v
+
+
+#: ``--fps``: a video frame rate in (0, MAX_FPS].
+fps_argument = bounded_float(0.0, MAX_FPS, " frames per second")
+#: ``--tolerance-mm`` of keyframes: above 0 (no key budget reaches an error of exactly 0) and at most 1 m.
+TOLERANCE_MM = bounded_float(0.0, 1000.0, " mm")
+
+
 def size_argument(text: str) -> tuple[int, int]:
-    """``--size WIDTHxHEIGHT``, both even and at least 16."""
+    """``--size WIDTHxHEIGHT``, both even, at least 16 and at most 8192 (``resolve.MAX_VIDEO_SIDE``)."""
     # imported on use: the pipeline pulls in CasADi and OpenGL, which ``--help`` must not wait for
     from retarget.pipeline.resolve import parse_size
 

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from retarget.cli.options import positive_float, size_argument
+from retarget.cli.options import fps_argument, size_argument
 
 NAME = "render"
 HELP = "render a motion (with markers, a fit report, a comparison) to an MP4 video or PNG still"
@@ -37,8 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--markers", metavar="CAPTURE", help="a .c3d or .trc capture to overlay")
     parser.add_argument("--report", metavar="REPORT.json", help="a fit/calibration report: per-frame marker RMS")
     parser.add_argument("--compare", metavar="OTHER.bvh", help="a second motion, drawn in a panel on the right")
-    parser.add_argument("--size", type=size_argument, default=(1280, 720), help="WIDTHxHEIGHT (default 1280x720)")
-    parser.add_argument("--fps", type=positive_float, default=30.0, help="video frame rate (default 30)")
+    parser.add_argument("--size", type=size_argument, default=(1280, 720),
+                        help="WIDTHxHEIGHT, even, 16 to 8192 pixels (default 1280x720)")
+    parser.add_argument("--fps", type=fps_argument, default=30.0,
+                        help="video frame rate, at most 240 (default 30)")
     parser.add_argument("--frame", type=int, help="source frame of a .png still (default: the middle one)")
     parser.add_argument("--sheet", action="store_true", help="with .png: a contact sheet of 12 frames")
     parser.add_argument("--msaa", type=int, choices=(0, 2, 4),

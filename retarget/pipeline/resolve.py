@@ -17,10 +17,14 @@ from mocap.motion import Motion
 from mocap.rigs import RIG_NAMES, Rig, load_rig
 from retarget.motion_transfer.mapping import MappingSpec, load_mapping_file
 
-__all__ = ["capture_rig", "load_template", "mapping_spec", "parse_size", "resolve_target", "standing_height"]
+__all__ = ["MAX_VIDEO_SIDE", "MIN_VIDEO_SIDE", "capture_rig", "load_template", "mapping_spec", "parse_size",
+           "resolve_target", "standing_height"]
 
 #: Smallest video side (pixels); yuv420p video needs even sides.
 MIN_VIDEO_SIDE = 16
+#: Largest video side (pixels): what OpenGL implementations commonly allow for a framebuffer (llvmpipe
+#: and most GPUs: 8192 or more); an 8192x8192 RGB frame is already 200 MB, and the encoder keeps several.
+MAX_VIDEO_SIDE = 8192
 
 
 def load_template(rig_name: str, markerset: str | None) -> tuple[Rig, MarkerSet]:
@@ -90,11 +94,14 @@ def mapping_spec(value: str | None) -> MappingSpec | None:
 
 
 def parse_size(text: str) -> tuple[int, int]:
-    """``"WIDTHxHEIGHT"`` → ``(width, height)`` pixels, both even and at least 16."""
+    """``"WIDTHxHEIGHT"`` → ``(width, height)`` pixels, both even, at least 16 and at most 8192."""
     try:
         w, h = (int(v) for v in str(text).lower().split("x"))
     except ValueError:
         raise SpecificationError(f"size must look like 1280x720, got {text!r}") from None
     if w < MIN_VIDEO_SIDE or h < MIN_VIDEO_SIDE or w % 2 or h % 2:
         raise SpecificationError(f"size must be even and at least {MIN_VIDEO_SIDE}x{MIN_VIDEO_SIDE}, got {text!r}")
+    if max(w, h) > MAX_VIDEO_SIDE:
+        raise SpecificationError(f"size must be at most {MAX_VIDEO_SIDE}x{MAX_VIDEO_SIDE} (a framebuffer's limit), "
+                                 f"got {text!r}")
     return w, h
