@@ -81,22 +81,26 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    import json
     from pathlib import Path
 
-    from mocap.atomic import atomic_write_text
     from mocap.errors import SpecificationError
     from mocap.io import load
+    from mocap.markers import Trajectories
     from mocap.markersets import placement_sigma
     from retarget.calibration import CalibrationOptions, calibrate, save_subject
     from retarget.calibration.posture import parse_frames, rig_reference_posture
     from retarget.pipeline.resolve import load_template, standing_height
+    from retarget.pipeline.stages import require_samples, write_json
 
     def say(msg: str) -> None:
         if not args.quiet:
             print(f"calibrate: {msg}", file=sys.stderr, flush=True)
 
     traj = load(args.trial, **input_options(args.trial, args.up, args.units))
+    if not isinstance(traj, Trajectories):
+        raise SpecificationError(f"{Path(args.trial).name}: expected marker trajectories (.c3d or .trc), "
+                                 f"got a {type(traj).__name__}")
+    require_samples(traj, args.trial)
     say(f"{Path(args.trial).name}: {traj.n_frames} frames at {traj.rate:g} Hz, {traj.n_markers} markers "
         f"(converted from {traj.source_units}, {traj.source_up} up)")
     rig, markers = load_template(args.rig, args.markerset)
@@ -120,7 +124,7 @@ def run(args: argparse.Namespace) -> int:
                  description=f"{rig.skeleton.name} calibrated on {Path(args.trial).name}")
     if args.report:
         report = dict(result.report, trial_file=str(args.trial), subject_file=str(args.output))
-        atomic_write_text(args.report, json.dumps(report, indent=1, allow_nan=False) + "\n")
+        write_json(args.report, report)  # NaN (a marker never seen) as null: strict JSON
     for w in result.warnings:
         print(f"calibrate: warning: {w}", file=sys.stderr)
     rep = result.report

@@ -41,7 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     who = parser.add_mutually_exclusive_group()
     who.add_argument("--subject", metavar="SUBJECT.json", help="a calibrated subject (rig JSON)")
     who.add_argument("--rig", default="human", help="a built-in rig (default: human) or a rig .json")
-    parser.add_argument("--markerset", metavar="FILE", help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, or OpenSim .xml/.osim")
+    parser.add_argument("--markerset", metavar="FILE",
+                        help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, "
+                             "or OpenSim .xml/.osim")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.bvh", help="the fitted motion (.bvh)")
     parser.add_argument("--mot", metavar="OUT.mot", help="also write the joint coordinates as an OpenSim .mot")
     parser.add_argument("--report", required=True, metavar="REPORT.json", help="the fit report")
@@ -85,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from mocap.rigs import load_rig
     from retarget.ik import IKOptions, MarkerIK
     from retarget.ik.report import plot_report, write_report
+    from retarget.pipeline.stages import require_samples
 
     def say(msg: str) -> None:
         if not args.quiet:
@@ -99,6 +102,7 @@ def run(args: argparse.Namespace) -> int:
     if not isinstance(traj, Trajectories):
         raise SpecificationError(f"{capture.name}: expected marker trajectories (.c3d or .trc), "
                                  f"got a {type(traj).__name__}")
+    require_samples(traj, capture)
     say(f"read {capture.name}: {traj.n_markers} markers x {traj.n_frames} frames @ {traj.rate:.6g} Hz "
         f"(from {traj.source_units}, {traj.source_up} up)")
     rig = load_rig(args.subject) if args.subject else load_rig(args.rig)

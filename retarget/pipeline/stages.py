@@ -41,6 +41,7 @@ __all__ = [
     "model_markers_in_capture_order",
     "process_clip",
     "render_preview",
+    "require_samples",
     "smooth_fit",
     "transfer_motion",
     "write_json",
@@ -70,11 +71,20 @@ def write_json(path: str | Path, data: dict) -> None:
     atomic_write_text(path, json.dumps(clean(data), indent=1, allow_nan=False) + "\n")
 
 
+def require_samples(traj: Trajectories, source: str | Path) -> Trajectories:
+    """``traj`` itself, or a :class:`SpecificationError` naming ``source`` if not one marker has one
+    sample: calibration and IK would otherwise "fit" nothing (NaN everywhere, exit 0)."""
+    if traj.n_frames == 0 or traj.n_markers == 0 or not np.isfinite(traj.positions).all(axis=-1).any():
+        raise SpecificationError(f"{Path(source).name}: no marker has a sample in any of its {traj.n_frames} "
+                                 f"frames ({traj.n_markers} markers, all missing): nothing to fit")
+    return traj
+
+
 def calibrate_subject(trial: str | Path | Trajectories, out_json: str | Path, *, rig: str = "human",
                       markerset: str | None = None, report_json: str | Path | None = None,
                       log: Log | None = None) -> dict:
     """Calibrate a subject on ``trial`` and write it to ``out_json``; returns the calibration report."""
-    traj = load(trial) if not isinstance(trial, Trajectories) else trial
+    traj = require_samples(load(trial), trial) if not isinstance(trial, Trajectories) else trial
     template = capture_rig(None, rig, markerset)
     prior = placement_sigma(markerset) if markerset else None
     extra = {} if prior is None else {"offset_prior": prior}
@@ -183,6 +193,7 @@ def process_clip(job) -> tuple[dict, dict]:
     traj = load(job.capture)
     if not isinstance(traj, Trajectories):
         raise SpecificationError(f"{Path(job.capture).name}: expected a marker capture (.c3d/.trc)")
+    require_samples(traj, job.capture)
     rig = capture_rig(job.subject, job.option("rig", "human"), job.option("markerset"))
     fit = fit_capture(traj, rig, source=Path(job.capture).name)
     motion = fit.motion
