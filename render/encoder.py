@@ -107,8 +107,10 @@ class ProcessEncoder:
         """
         n = None
         try:
-            if not abort and self.error is None and self._proc.poll() is None:
-                self.submit(-1)
+            if not abort and self.error is None:
+                if self._proc.poll() is None:
+                    self.submit(-1)
+                # a child that has already ended (a full disk) left its error line unread: read it now
                 done = self._expect("closed")
                 n = None if done is None else int(done)
             elif self._proc.poll() is None:

@@ -20,7 +20,10 @@ outputs of every step and a status.json; the batch writes summary.json, summary.
 (thumbnails, per-clip status, marker RMS, foot skating, keys ratio, time, errors).
 
 A clip that fails (bad file, marker names that do not match, solver failure) is recorded with its
-reason and the others go on; the exit code is 1 if any clip failed. Every output is written to a
+reason and the others go on; so does a clip whose outputs cannot be written (a full disk, a
+directory in the way: the reason names the file; no unfinished file is left in place; a status.json
+that could not be written is written once the other clips are done, if the disk allows by then).
+The exit code is 1 if any clip failed or summary.json could not be written. Every output is written to a
 temporary name and renamed when complete, so re-running the same command after an interruption
 (even a kill) skips the clips that are complete with unchanged inputs and options (by content hash)
 and redoes the rest. --force redoes everything.
@@ -114,6 +117,8 @@ def run(args: argparse.Namespace) -> int:
     if bar is not None:
         bar.close()
     n_fail = len(summary.failed)
+    for problem in summary.write_errors:
+        print(f"retarget batch: error: {problem}", file=sys.stderr)
     print(f"{len(summary.clips) - n_fail}/{len(summary.clips)} clips complete, {n_fail} failed, "
           f"{summary.seconds:.1f} s; summary: {out / 'summary.json'}, {out / 'index.html'}")
     return summary.exit_code

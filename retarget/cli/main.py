@@ -12,15 +12,15 @@ message says what and where; no traceback), 141 when the reader of stdout went a
 from __future__ import annotations
 
 import argparse
-import errno
 import importlib
 import os
 import sys
 from collections.abc import Sequence
 
+from mocap.atomic import write_failure_text
 from mocap.errors import MocapError
 
-__all__ = ["COMMAND_MODULES", "WRITE_REASONS", "build_parser", "main", "write_failure"]
+__all__ = ["COMMAND_MODULES", "build_parser", "main", "write_failure"]
 
 #: Subcommand modules in the order ``--help`` lists them (the order of the pipeline).
 COMMAND_MODULES = (
@@ -80,34 +80,13 @@ def _version() -> str:
         return "0+unknown"
 
 
-#: What an OS error number means for an output, in words (the system's own text follows in brackets).
-WRITE_REASONS = {
-    errno.ENOSPC: "the disk is full",
-    errno.EDQUOT: "the disk quota is exceeded",
-    errno.EACCES: "permission denied",
-    errno.EPERM: "permission denied",
-    errno.EROFS: "the file system is read-only",
-    errno.EISDIR: "a directory of that name is in the way",
-    errno.ENOTDIR: "a part of the path is a file, not a directory",
-    errno.EEXIST: "a part of the path is a file, not a directory",
-    errno.EFBIG: "the file is too large for the file system",
-    errno.ENOENT: "no file can be created there",
-}
-
-
 def write_failure(command: str, exc: OSError) -> str:
     """The one line printed for an OS error while a command writes its outputs.
 
     The readers turn their own OS errors into :class:`~mocap.errors.FormatError`, so an ``OSError``
     reaching :func:`main` comes from writing; :mod:`mocap.atomic` names the output in ``filename``.
     """
-    code = exc.errno if isinstance(exc.errno, int) else None
-    detail = exc.strerror or (os.strerror(code) if code else str(exc))
-    reason = WRITE_REASONS.get(code or -1)
-    text = f"{reason} ({detail})" if reason else detail
-    where = f"cannot write {os.fsdecode(exc.filename)}" if isinstance(exc.filename, (str, bytes, os.PathLike)) \
-        else "cannot write an output"
-    return f"retarget {command}: error: {where}: {text}; nothing was left in its place"
+    return f"retarget {command}: error: {write_failure_text(exc)}; nothing was left in its place"
 
 
 def _stdout_gone() -> int:

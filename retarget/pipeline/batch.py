@@ -6,6 +6,12 @@ says ``done`` with the same input hash and every output it lists exists, so a ba
 moment (even with SIGKILL) resumes where it was: finished clips are skipped, the rest are redone, and
 leftover temporary files (``.tmp-*``) are removed first.
 
+A write that fails (a full disk: ``ENOSPC``, a directory in the way) fails that clip with the reason in
+words and the batch goes on; a ``status.json`` that could not be written is written again by the
+parent once the others are done (if the disk allows by then: otherwise the clip simply has no status
+and the next run redoes it). A full disk under ``summary.json`` is reported, not raised, after every
+clip has run. Shared-memory frame buffers of a killed earlier run are removed first.
+
 Execution: a local process pool by default, or an existing Dask distributed cluster
 (``scheduler="tcp://host:8786"``). Both run the same :func:`run_clip`, so their outputs are identical.
 """
@@ -25,11 +31,12 @@ import tomllib
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
-from mocap.atomic import TEMP_PREFIX, atomic_write_text
+from mocap.atomic import TEMP_PREFIX, atomic_write_text, write_failure_text
 from mocap.errors import FormatError, MocapError, SpecificationError
+from render.frame_buffers import remove_stale_segments
 from retarget.pipeline.stages import process_clip
 
 __all__ = [
@@ -75,12 +82,14 @@ class ClipStatus:
     outputs: dict = field(default_factory=dict)
     metrics: dict = field(default_factory=dict)
     input_hash: str = ""
+    recorded: bool = True  # False: its status.json could not be written (the parent tries again)
 
 
 @dataclass
 class BatchSummary:
     clips: list[ClipStatus]
     seconds: float
+    write_errors: list[str] = field(default_factory=list)  # summary files that could not be written
 
     @property
     def failed(self) -> list[ClipStatus]:
@@ -88,7 +97,7 @@ class BatchSummary:
 
     @property
     def exit_code(self) -> int:
-        return 1 if self.failed else 0
+        return 1 if self.failed or self.write_errors else 0
 
 
 # --- finding clips ----------------------------------------------------------------------------
@@ -213,22 +222,43 @@ def _remove_leftovers(out_dir: Path) -> int:
 
 # --- running ---------------------------------------------------------------------------------------
 def run_clip(job: ClipJob) -> ClipStatus:
-    """Process one clip; never raises. Writes ``status.json`` last (done or failed)."""
+    """Process one clip; never raises. Writes ``status.json`` last (done or failed); if even that
+    fails, the returned status says so (``recorded`` False) and the clip counts as failed."""
     t0 = time.perf_counter()
     digest = clip_hash(job)
     out = Path(job.out_dir)
-    out.mkdir(parents=True, exist_ok=True)
     try:
+        out.mkdir(parents=True, exist_ok=True)
         outputs, metrics = process_clip(job)
         status = ClipStatus(job.name, "done", time.perf_counter() - t0, None, outputs, metrics, digest)
     except MocapError as exc:
         status = ClipStatus(job.name, "failed", time.perf_counter() - t0, str(exc), {}, {}, digest)
+    except OSError as exc:  # writing an output: a full disk, a directory in the way, no permission
+        status = ClipStatus(job.name, "failed", time.perf_counter() - t0, write_failure_text(exc), {}, {}, digest)
     except Exception as exc:  # noqa: BLE001 - a bug must not stop the batch either; its traceback is kept
         tb = traceback.format_exc(limit=8)
         status = ClipStatus(job.name, "failed", time.perf_counter() - t0,
                             f"internal error: {type(exc).__name__}: {exc}", {}, {"traceback": tb}, digest)
-    atomic_write_text(out / "status.json", json.dumps(asdict(status), indent=1, default=float))
-    return status
+    return record_status(job, status)
+
+
+def record_status(job: ClipJob, status: ClipStatus) -> ClipStatus:
+    """Write ``status`` as the clip's ``status.json``; if that fails, a *failed*, unrecorded status
+    naming the reason (a clip whose completion is not on disk is not complete)."""
+    try:
+        _write_status(job, status)
+        return status if status.recorded else replace(status, recorded=True)
+    except OSError as exc:
+        reason = f"its status could not be recorded: {write_failure_text(exc)}"
+        error = reason if status.error is None else f"{status.error}; {reason}"
+        return ClipStatus(job.name, "failed", status.seconds, error, {}, status.metrics, status.input_hash,
+                          recorded=False)
+
+
+def _write_status(job: ClipJob, status: ClipStatus) -> None:
+    data = asdict(status)
+    data.pop("recorded")
+    atomic_write_text(_status_path(job), json.dumps(data, indent=1, default=float))
 
 
 def _map_local(jobs: list[ClipJob], n_workers: int) -> Iterable[ClipStatus]:
@@ -239,9 +269,15 @@ def _map_local(jobs: list[ClipJob], n_workers: int) -> Iterable[ClipStatus]:
     # 'spawn' keeps workers free of the parent's threads and GL/CasADi state
     ctx = multiprocessing.get_context("spawn")
     with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
-        futures = [pool.submit(run_clip, j) for j in jobs]
+        futures = {pool.submit(run_clip, j): j for j in jobs}
         for fut in as_completed(futures):
-            yield fut.result()
+            try:
+                yield fut.result()
+            except Exception as exc:  # noqa: BLE001 - a worker that died (killed, out of memory): that clip fails
+                job = futures[fut]
+                yield record_status(job, ClipStatus(job.name, "failed", 0.0,
+                                                    f"its worker process died: {type(exc).__name__}: {exc}",
+                                                    input_hash=clip_hash(job)))
 
 
 def _map_dask(jobs: list[ClipJob], address: str) -> Iterable[ClipStatus]:
@@ -267,9 +303,12 @@ def run_batch(jobs: Sequence[ClipJob], out_dir: str | Path, *, n_workers: int | 
               on_result: Callable[[ClipStatus, int, int], None] | None = None) -> BatchSummary:
     """Run every job not already complete; write ``summary.json``, ``summary.csv`` and ``index.html``."""
     t0 = time.perf_counter()
+    if n_workers is not None and n_workers < 1:
+        raise SpecificationError(f"n_workers must be at least 1, got {n_workers}")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     _remove_leftovers(out_dir)
+    remove_stale_segments()  # frame buffers of a killed earlier run (its video encoders' shared memory)
     results: dict[str, ClipStatus] = {}
     todo: list[ClipJob] = []
     for job in jobs:
@@ -291,9 +330,16 @@ def run_batch(jobs: Sequence[ClipJob], out_dir: str | Path, *, n_workers: int | 
         done += 1
         if on_result:
             on_result(status, done, len(jobs))
+    by_name = {j.name: j for j in jobs}
+    for name, status in results.items():
+        if not status.recorded:  # the disk may have room again now that the other clips are done
+            results[name] = record_status(by_name[name], status)
     ordered = [results[j.name] for j in jobs]
     summary = BatchSummary(ordered, time.perf_counter() - t0)
-    write_summary(summary, out_dir)
+    try:
+        write_summary(summary, out_dir)
+    except OSError as exc:
+        summary.write_errors.append(write_failure_text(exc))
     return summary
 
 
