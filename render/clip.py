@@ -226,7 +226,9 @@ class ClipRenderer:
     def n_frames(self) -> int:
         """Output frames: the clip's duration at ``spec.fps`` (first and last source frames included)."""
         duration = (self.n_source_frames - 1) / self.rate
-        return int(np.floor(duration * self.spec.fps + 1e-9)) + 1
+        # within a thousandth of a frame counts as there: a BVH's rate (1 / a frame time with 6
+        # decimals, 30.0003 Hz for 1/30 s) would otherwise drop the last frame when fps = rate
+        return int(np.floor(duration * self.spec.fps + 1e-3)) + 1
 
     def source_frame(self, i: int) -> int:
         return int(min(round(i / self.spec.fps * self.rate), self.n_source_frames - 1))
@@ -280,9 +282,10 @@ class ClipRenderer:
         last = n - 1 if last is None else last
         if not 0 <= first <= last < n:
             raise RenderError(f"frame range {first}..{last}: the clip has source frames 0..{n - 1}")
-        start = int(np.ceil(first / self.rate * self.spec.fps - 1e-9))
-        stop = int(np.floor(last / self.rate * self.spec.fps + 1e-9)) + 1
-        stop = min(stop, self.n_frames)
+        # the output frames whose shown source frame (source_frame: nearest in time) is in the range;
+        # not first/rate*fps rounded: a BVH's rate (1 / a frame time of 6 decimals) is off by 1e-5
+        shown = np.minimum(np.round(np.arange(self.n_frames) / self.spec.fps * self.rate), n - 1)
+        start, stop = int(np.searchsorted(shown, first, "left")), int(np.searchsorted(shown, last, "right"))
         if stop <= start:
             raise RenderError(f"frame range {first}..{last} lasts less than one video frame at {self.spec.fps:g} fps")
         return range(start, stop)
