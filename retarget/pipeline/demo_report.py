@@ -171,7 +171,7 @@ def _summary(report: dict) -> str:
         items = "".join(
             f"<li class={v.replace(' ', '-')}>{_esc(c.label)}: <b>{_esc(_with_unit(_num(val), c.unit))}</b> "
             f"(threshold {'=' if c.equal else '≤'} {_esc(_with_unit(_limit(lim), c.unit))})"
-            f"{' — explained below' if v == 'warn' else ''}</li>"
+            f"{' — <a href=#failing>explained below</a>' if v == 'warn' else ''}</li>"
             for c, v, val, lim in checks)
         rows.append(f"<tr><th>{_esc(STAGE_TITLES[stage])}</th><td><span class='badge {verdict.replace(' ', '-')}'>"
                     f"{_esc(verdict)}</span></td><td><ul>{items}</ul></td></tr>")
