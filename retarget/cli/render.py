@@ -3,9 +3,16 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
+from typing import TYPE_CHECKING
 
 from mocap.errors import SpecificationError
 from retarget.cli.options import add_input_options, fps_argument, input_options, size_argument
+
+if TYPE_CHECKING:  # for the annotations only: ``--help`` must not import numpy or the renderer
+    import numpy as np
+
+    from render.clip import ClipRenderer, Panel
 
 NAME = "render"
 HELP = "render a motion (with markers, a fit report, a comparison) to an MP4/WebM video or a PNG still"
@@ -82,7 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--quiet", action="store_true", help="no progress bar, no summary")
 
 
-def _report_rms(path: str, n_frames: int):
+def _report_rms(path: str, n_frames: int) -> tuple[np.ndarray, float | None]:
     """Per-frame RMS ``(F,)`` metres and the RMS threshold (metres or None) from a report file."""
     import json
     from pathlib import Path
@@ -105,29 +112,29 @@ def _report_rms(path: str, n_frames: int):
     return rms, report_rms_threshold(report)
 
 
-def _load_panels(args: argparse.Namespace):
+def _load_panels(args: argparse.Namespace) -> tuple[list[Panel], float]:
     from pathlib import Path
 
     from mocap.errors import FormatError
     from mocap.io import load
     from mocap.markers import Trajectories
+    from mocap.motion import Motion
     from render.adapters import panel_from_motion, resample_nearest
     from render.clip import Panel
 
     main = load(args.motion, **input_options(args.motion, args.up, args.units))
-    capture = None
+    capture: Trajectories | None = None
     if args.markers:
-        capture = load(args.markers, **input_options(args.markers, args.markers_up, args.markers_units))
-        if not isinstance(capture, Trajectories):
+        loaded = load(args.markers, **input_options(args.markers, args.markers_up, args.markers_units))
+        if isinstance(loaded, Trajectories):
+            capture = loaded
+        else:
             raise FormatError(args.markers, None, "--markers needs a marker capture (.c3d, .trc)")
     elif args.markers_up is not None or args.markers_units is not None:
         raise SpecificationError("--markers-up/--markers-units describe a --markers capture; none is given")
-    if isinstance(main, Trajectories):
-        rate, n = main.rate, main.n_frames
-    elif hasattr(main, "world_transforms"):
-        rate, n = main.rate, main.n_frames
-    else:
+    if not isinstance(main, (Trajectories, Motion)):
         raise FormatError(args.motion, None, "expected a motion (.bvh, .gltf, .glb) or a marker capture (.c3d, .trc)")
+    rate, n = main.rate, main.n_frames
     rms, threshold = _report_rms(args.report, n) if args.report else (None, None)
     if isinstance(main, Trajectories):
         markers = main.positions if capture is None else resample_nearest(capture.positions, capture.rate, rate, n)
@@ -137,7 +144,7 @@ def _load_panels(args: argparse.Namespace):
                                     rms_threshold=threshold)]
     if args.compare:
         other = load(args.compare)
-        if not hasattr(other, "world_transforms"):
+        if not isinstance(other, Motion):
             raise FormatError(args.compare, None, "--compare needs a motion file (.bvh)")
         world = other.world_transforms()
         if other.rate != rate:  # show it on the first motion's clock
@@ -147,7 +154,7 @@ def _load_panels(args: argparse.Namespace):
     return panels, rate
 
 
-def _check_outputs(args: argparse.Namespace, out) -> str:
+def _check_outputs(args: argparse.Namespace, out: Path) -> str:
     """The output's kind (``.mp4``, ``.webm``, ``.png``) after checking the options that go with it."""
     kind = out.suffix.lower()
     if kind not in (*VIDEO_SUFFIXES, ".png"):
@@ -188,7 +195,7 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def _write(clip, args: argparse.Namespace, out) -> str:
+def _write(clip: ClipRenderer, args: argparse.Namespace, out: Path) -> str:
     """Render ``clip`` to ``out``: the video, a still or a contact sheet; returns a summary."""
     import sys
 

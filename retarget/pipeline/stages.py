@@ -84,7 +84,13 @@ def calibrate_subject(trial: str | Path | Trajectories, out_json: str | Path, *,
                       markerset: str | None = None, report_json: str | Path | None = None,
                       log: Log | None = None) -> dict:
     """Calibrate a subject on ``trial`` and write it to ``out_json``; returns the calibration report."""
-    traj = require_samples(load(trial), trial) if not isinstance(trial, Trajectories) else trial
+    if isinstance(trial, Trajectories):
+        traj = trial
+    else:
+        loaded = load(trial)
+        if not isinstance(loaded, Trajectories):
+            raise SpecificationError(f"{Path(trial).name}: expected a marker capture (.c3d/.trc)")
+        traj = require_samples(loaded, trial)
     template = capture_rig(None, rig, markerset)
     prior = placement_sigma(markerset) if markerset else None
     extra = {} if prior is None else {"offset_prior": prior}
