@@ -63,4 +63,6 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert "missing.bvh" in capsys.readouterr().err
     assert main(["keys", str(BVH), "-o", str(tmp_path / "x.fbx")]) == 2
     assert "unknown output extension '.fbx'" in capsys.readouterr().err
-    assert main(["keys", str(BVH), "--tolerance-mm", "0", "-o", str(tmp_path / "x.glb")]) == 2
+    with pytest.raises(SystemExit) as exit_info:  # refused when parsed (argparse exits 2)
+        main(["keys", str(BVH), "--tolerance-mm", "0", "-o", str(tmp_path / "x.glb")])
+    assert exit_info.value.code == 2 and "--tolerance-mm" in capsys.readouterr().err
