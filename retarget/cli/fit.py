@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import argparse
 
+from retarget.cli.options import add_input_options, bounded_float, input_options, nonneg_float
+
 NAME = "fit"
 HELP = "fit a skeleton to marker trajectories (inverse kinematics) and write the motion"
 DESCRIPTION = """\
@@ -30,11 +32,8 @@ examples:
 """
 
 
-def _mm(text: str) -> float:
-    v = float(text)
-    if not v > 0:
-        raise argparse.ArgumentTypeError(f"must be a positive number of millimetres, got {text}")
-    return v
+#: Millimetre options (thresholds, the robust scale): above 0 and at most 10 m.
+_mm = bounded_float(0.0, 10_000.0, " mm")
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -42,7 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     who = parser.add_mutually_exclusive_group()
     who.add_argument("--subject", metavar="SUBJECT.json", help="a calibrated subject (rig JSON)")
     who.add_argument("--rig", default="human", help="a built-in rig (default: human) or a rig .json")
-    parser.add_argument("--markerset", metavar="FILE", help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, or OpenSim .xml/.osim")
+    parser.add_argument("--markerset", metavar="FILE",
+                        help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, "
+                             "or OpenSim .xml/.osim")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.bvh", help="the fitted motion (.bvh)")
     parser.add_argument("--mot", metavar="OUT.mot", help="also write the joint coordinates as an OpenSim .mot")
     parser.add_argument("--report", required=True, metavar="REPORT.json", help="the fit report")
@@ -53,7 +54,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="marker error loss; huber/cauchy resist spikes (default: squared)")
     parser.add_argument("--robust-scale-mm", type=_mm, default=10.0,
                         help="scale of the robust loss, mm (default 10)")
-    parser.add_argument("--damping", type=float, default=None,
+    parser.add_argument("--damping", type=nonneg_float, default=None,
                         help="λ of the damping towards the neighbouring frames, m²/rad² (default: from the "
                              "capture's noise, 1e-3 at 2 mm)")
     parser.add_argument("--single-pass", action="store_true",
@@ -62,6 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--max-threshold-mm", type=_mm, default=40.0, help="failing-frame max error (default 40)")
     parser.add_argument("--strict", action="store_true", help="exit 1 when any frame fails the thresholds")
     parser.add_argument("--no-compile", action="store_true", help="do not compile with gcc (slower)")
+    add_input_options(parser, what="the capture")
     parser.add_argument("-q", "--quiet", action="store_true", help="no progress bar and no summary")
 
 
@@ -85,6 +87,7 @@ def run(args: argparse.Namespace) -> int:
     from mocap.rigs import load_rig
     from retarget.ik import IKOptions, MarkerIK
     from retarget.ik.report import plot_report, write_report
+    from retarget.pipeline.stages import require_samples
 
     def say(msg: str) -> None:
         if not args.quiet:
@@ -95,10 +98,11 @@ def run(args: argparse.Namespace) -> int:
         raise SpecificationError(f"-o {args.output}: the fitted motion is written as .bvh")
     if args.mot and Path(args.mot).suffix.lower() not in (".mot", ".sto"):
         raise SpecificationError(f"--mot {args.mot}: expected a .mot file name")
-    traj = load(capture)
+    traj = load(capture, **input_options(capture, args.up, args.units))
     if not isinstance(traj, Trajectories):
         raise SpecificationError(f"{capture.name}: expected marker trajectories (.c3d or .trc), "
                                  f"got a {type(traj).__name__}")
+    require_samples(traj, capture)
     say(f"read {capture.name}: {traj.n_markers} markers x {traj.n_frames} frames @ {traj.rate:.6g} Hz "
         f"(from {traj.source_units}, {traj.source_up} up)")
     rig = load_rig(args.subject) if args.subject else load_rig(args.rig)

@@ -5,19 +5,22 @@ Each subcommand lives in its own module under :mod:`retarget.cli` and exposes ``
 so that ``retarget --help`` is instant.
 
 Exit codes: 0 success, 1 the job ran but some of it failed (a batch with failed clips, a fit whose
-frames exceed the thresholds with ``--strict``), 2 bad input (the message says what and where).
+frames exceed the thresholds with ``--strict``), 2 bad input or an output that cannot be written (the
+message says what and where; no traceback), 141 when the reader of stdout went away (``| head``).
 """
 
 from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 
+from mocap.atomic import write_failure_text
 from mocap.errors import MocapError
 
-__all__ = ["COMMAND_MODULES", "build_parser", "main"]
+__all__ = ["COMMAND_MODULES", "build_parser", "main", "write_failure"]
 
 #: Subcommand modules in the order ``--help`` lists them (the order of the pipeline).
 COMMAND_MODULES = (
@@ -78,17 +81,48 @@ def _version() -> str:
         return "0+unknown"
 
 
+def write_failure(command: str, exc: OSError) -> str:
+    """The one line printed for an OS error while a command writes its outputs.
+
+    The readers turn their own OS errors into :class:`~mocap.errors.FormatError`, so an ``OSError``
+    reaching :func:`main` comes from writing; :mod:`mocap.atomic` names the output in ``filename``.
+    """
+    return f"retarget {command}: error: {write_failure_text(exc)}; nothing was left in its place"
+
+
+def _stdout_gone() -> int:
+    """The reader of stdout went away (``retarget info --json | head``): stop quietly, like other tools.
+
+    Python would print a BrokenPipeError traceback while flushing stdout at exit; pointing stdout at
+    /dev/null first makes that flush harmless. 141 is what a shell reports for SIGPIPE.
+    """
+    with open(os.devnull, "w") as devnull:
+        os.dup2(devnull.fileno(), sys.stdout.fileno())
+    return 141
+
+
 def main(argv: Sequence[str] | None = None) -> int:
-    """Run the CLI; returns the exit code (tests call ``main([...])``)."""
+    """Run the CLI; returns the exit code (tests call ``main([...])``).
+
+    Exit 2 for bad input (a :class:`~mocap.errors.MocapError`) and for outputs that cannot be written
+    (a full disk, a directory in the way, no permission): one line, no traceback.
+    """
     parser = build_parser()
     args = parser.parse_args(argv)
     if args.command is None:
         parser.print_help()
         return 2
     try:
-        return int(args._run(args) or 0)
+        code = int(args._run(args) or 0)
+        sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
+        return code
     except MocapError as exc:
         print(f"retarget {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except BrokenPipeError:
+        return _stdout_gone()
+    except OSError as exc:
+        print(write_failure(args.command, exc), file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f"retarget {args.command}: interrupted", file=sys.stderr)
