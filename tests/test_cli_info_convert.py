@@ -43,12 +43,15 @@ def test_help_lists_both(capsys):
 
 @pytest.mark.parametrize("key", sorted(EXPECTED))
 def test_info_json_for_every_real_file(key, capsys):
-    if key == "trc/opensim_std_walking5_markers.trc":  # its Time column overrules its DataRate, with a warning
-        with pytest.warns(FormatWarning, match="Time column"):
-            code, out, err = run(capsys, "info", REAL / key, "--json")
-    else:
-        code, out, err = run(capsys, "info", REAL / key, "--json")
-    assert code == 0 and err == ""
+    code, out, err = run(capsys, "info", REAL / key, "--json")
+    # the CLI prints the project's warnings, one line each: walking5's Time column overrules its DataRate,
+    # and both walking5 TRCs hold Z-up data in a Y-up format
+    expected = {"trc/opensim_std_walking5_markers.trc": ["Time column", "look Z up"],
+                "trc/opensim_dataWithBlanksForMissingMarkers.trc": ["look Z up"]}.get(key, [])
+    said = [ln for ln in err.splitlines() if ln]
+    assert code == 0 and len(said) == len(expected), err
+    assert all(ln.startswith("retarget info: warning: ") for ln in said)
+    assert all(any(x in ln for ln in said) for x in expected), err
     s = json.loads(out)  # exactly one JSON object
     e = EXPECTED[key]
     assert {"kind", "frames", "rate", "names", "units", "up", "missing_samples"} <= set(s)
@@ -68,7 +71,10 @@ def test_info_json_for_every_real_file(key, capsys):
         assert len(s["names"]) == t.n_markers == e["POINT_USED"] - n_outputs
         every = load(REAL / key, model_outputs=False)
         assert int(every.missing.sum()) == e["invalid_samples"]
-        assert s["missing_samples"] == int(t.missing.sum())
+        # samples that are present but not data (Vicon_analysis writes its gaps as exact zeros) count too
+        assert s["missing_samples"] == int(t.missing.sum()) + s["invalid_samples"]["zero"]
+        zeros = int(np.all(t.positions == 0.0, axis=-1).sum())
+        assert s["invalid_samples"]["zero"] == zeros
     else:
         assert s["kind"] == "markers" and s["frames"] == e["n_data_rows"]
         assert (s["units"], s["up"]) == (e["header"]["Units"], "Y")
@@ -90,14 +96,15 @@ def test_info_text(capsys):
     assert "markers     40: LTH3" in out
     assert "20082 of 44120 samples missing (45.5 %)" in out and "longest gap" in out
     assert "analog      12 channels @ 2000 Hz" in out
-    with pytest.warns(FormatWarning, match="Time column"):
-        code, out, _ = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc")
+    code, out, err = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc")
+    assert "Time column" in err and "look Z up" in err  # the CLI prints the reader's warnings
     assert "the time column does not follow the rate" in out and "--up Z" in out
-    with pytest.warns(FormatWarning, match="Time column"):
-        code, out, _ = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc", "--up", "Z")
+    code, out, err = run(capsys, "info", REAL / "trc/opensim_std_walking5_markers.trc", "--up", "Z")
+    assert "Time column" in err and "look Z up" not in err
     assert "converted   from mm, Z up" in out and "hint" not in out
     code, out, _ = run(capsys, "info", REAL / "bvh/cmu_12_01_walk_cgspeed.bvh")
-    assert "joints      38 (7 End Sites), 96 channels" in out and "outside 0.3-3" in out
+    # the CMU conversion's unit (1/0.45 inch), found from a human height with named head and feet
+    assert "joints      38 (7 End Sites), 96 channels" in out and "spans 1.3" in out and "cmu" in out
     code, out, _ = run(capsys, "info", DATA / "opensim/subject01_walk1_ik_reference.mot")
     assert "coordinates 23: pelvis_tilt" in out
 
@@ -187,7 +194,7 @@ def test_summary_is_json_safe_and_tolerates_odd_metadata():
     from mocap.io.summary import format_summary, gap_runs, summarize
     from mocap.markers import Trajectories
 
-    pos = np.zeros((5, 2, 3))
+    pos = 1.0 + 0.01 * np.random.default_rng(0).normal(size=(5, 2, 3))  # data (exact zeros would not be)
     pos[1:3, 0] = np.nan
     pos[4, 0] = np.nan
     t = Trajectories(("a", "b"), pos, 10.0, meta={"analog": {"labels": ("x",), "rate": float("nan")}})

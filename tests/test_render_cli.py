@@ -9,7 +9,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from render_fixtures import gl, gl_ctx  # noqa: F401  (fixtures)
 
 from mocap.io import save, trajectories_from_motion
 from mocap.motion import Motion

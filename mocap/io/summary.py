@@ -7,11 +7,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mocap.io.axes import guess_up
 from mocap.io.mot import CoordinateTable
 from mocap.markers import Trajectories
 from mocap.motion import Motion
-from mocap.units import zup_from_up
+from mocap.sample_validity import detect_invalid_samples
 
 __all__ = ["format_summary", "gap_runs", "summarize"]
 
@@ -53,7 +52,8 @@ def summarize(obj: Trajectories | Motion | CoordinateTable, path: str | Path | N
     out: dict = {"file": None if path is None else Path(path).name,
                  "format": None if path is None else Path(path).suffix.lower().lstrip(".")}
     if isinstance(obj, Trajectories):
-        miss = obj.missing
+        validity = detect_invalid_samples(obj.positions, names=obj.names, rate=obj.rate)
+        miss = obj.missing | validity.mask  # zeros, frozen and far samples are missing too
         count, longest = gap_runs(miss)
         n_miss = miss.sum(axis=0)
         F, M = miss.shape
@@ -69,9 +69,16 @@ def summarize(obj: Trajectories | Motion | CoordinateTable, path: str | Path | N
             "markers_never_valid": [obj.names[m] for m in range(M) if F and n_miss[m] == F],
             "longest_gap": {"marker": obj.names[worst], "frames": int(longest[worst])} if M and longest.any()
             else None,
-            "gaps": {obj.names[m]: {"missing": int(n_miss[m]), "gaps": int(count[m]), "longest": int(longest[m])}
+            "gaps": {obj.names[m]: {"missing": int(n_miss[m]), "gaps": int(count[m]), "longest": int(longest[m]),
+                                    **{k: v for k, v in validity.report[obj.names[m]].items()
+                                       if k in ("zero", "frozen", "far") and v}}
                      for m in range(M) if count[m]},
+            "invalid_samples": {r: int(validity.reasons[r].sum()) for r in ("zero", "frozen", "far")},
         })
+        mo = obj.model_outputs
+        out["model_outputs"] = [] if mo is None else [{"name": n, "kind": k} for n, k in zip(mo.names, mo.kinds)]
+        if meta.get("frame_guess"):
+            out["frame_guess"] = meta["frame_guess"]
         if tuple(obj.source_names) != tuple(obj.names):
             out["source_names"] = list(obj.source_names)
         if "processor" in meta:
@@ -87,11 +94,9 @@ def summarize(obj: Trajectories | Motion | CoordinateTable, path: str | Path | N
                 out["time_span"] = [float(times[0]), float(times[-1])]
                 if not out["uniform_times"]:
                     out["duration"] = float(times[-1] - times[0])
-        if F and M:  # would the figure stand up in the other axis convention?
-            raw = obj.positions @ zup_from_up(obj.source_up)  # back to file axes (units don't matter)
-            g = guess_up(raw)
-            if g is not None and g != obj.source_up:
-                out["up_hint"] = g
+        g = out.get("frame_guess") or {}
+        if g.get("up") and not g.get("low_confidence") and g["up"] != obj.source_up and g["up_confidence"] >= 0.5:
+            out["up_hint"] = g["up"]
     elif isinstance(obj, Motion):
         sk = obj.skeleton
         meta = obj.meta or {}
@@ -157,6 +162,22 @@ def format_summary(s: dict) -> str:
         if s.get("uniform_times") is False:
             lines.append(f"  note        the time column does not follow the rate ({s['time_span'][0]:.4g}-"
                          f"{s['time_span'][1]:.4g} s); the file's times are kept")
+        bad = s.get("invalid_samples") or {}
+        if any(bad.values()):
+            lines.append("              of them present in the file but not data: "
+                         + ", ".join(f"{n} {k}" for k, n in bad.items() if n)
+                         + " (masked before calibrating and fitting)")
+        if s.get("model_outputs"):
+            kinds: dict[str, int] = {}
+            for o in s["model_outputs"]:
+                kinds[o["kind"]] = kinds.get(o["kind"], 0) + 1
+            lines.append(f"  outputs     {len(s['model_outputs'])} model outputs, not markers: "
+                         + ", ".join(f"{n} {k}" for k, n in kinds.items()))
+        g = s.get("frame_guess")
+        if g:
+            level = "LOW confidence" if g.get("low_confidence") else f"confidence {min(g['up_confidence'], g['units_confidence']):.2f}"
+            lines.append(f"  frame       the data look {g['up']} up, {g.get('units') or 'no human-sized unit'} ({level}): "
+                         + "; ".join(g.get("evidence", [])))
         if s.get("up_hint"):
             lines.append(f"  hint        the figure looks {s['up_hint']}-up; pass --up {s['up_hint']} if it lies down")
     elif kind == "motion":
@@ -164,7 +185,8 @@ def format_summary(s: dict) -> str:
                      f"{_names_line(s['names'])}")
         g = s.get("units_guess")
         if g:
-            text = g.get("note") or f"guessed {g['units']} from the rest skeleton's size ({g['rest_size']:.4g})"
+            text = g.get("note") or (f"guessed {g['units']}: " + "; ".join(g["evidence"]) if g.get("evidence")
+                                     else f"guessed {g['units']} from the rest skeleton's size ({g['rest_size']:.4g})")
             lines.append(f"  units       {text}")
     else:
         lines.append(f"  coordinates {len(s['names'])}: {_names_line(s['names'])}")

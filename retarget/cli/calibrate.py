@@ -42,6 +42,7 @@ examples:
   retarget calibrate static.trc --markerset gait2354 -o subject01.json
   retarget calibrate static.c3d --static --posture T --height 1.82 -o subject.json
   retarget calibrate rom.c3d --markerset mylab.toml --no-symmetry -o subject.json
+  retarget calibrate subject01_static.trc --model gait2354.osim --setup Setup_Scale.xml -o subject01.osim
   retarget fit walk.c3d --subject subject.json -o walk.bvh
 """
 
@@ -52,7 +53,13 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--markerset", metavar="FILE_OR_NAME",
                    help="marker set (.toml/.json, OpenSim .xml/.osim) or built-in name (gait2354); "
                         "default: the rig's own markers")
-    p.add_argument("-o", "--output", required=True, metavar="SUBJECT.json", help="the calibrated subject (rig JSON)")
+    p.add_argument("-o", "--output", required=True, metavar="SUBJECT.json",
+                   help="the calibrated subject (rig JSON; with --model, the scaled SCALED.osim)")
+    p.add_argument("--model", metavar="MODEL.osim",
+                   help="your own OpenSim model: scale it as OpenSim's ScaleTool does (marker-pair factors, marker "
+                        "placement on the static pose) and write a scaled .osim that OpenSim opens")
+    p.add_argument("--setup", metavar="SETUP_Scale.xml",
+                   help="with --model: an OpenSim Scale setup (measurements, marker pairs, weights, time ranges)")
     p.add_argument("--report", metavar="R.json", help="write the calibration report (JSON)")
     p.add_argument("--frames", type=bounded_int(1, 100_000), default=200, metavar="N",
                    help="frames of a moving trial used in the joint problem (default: 200)")
@@ -82,6 +89,9 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from pathlib import Path
+
+    if args.model or args.setup:
+        return _scale_opensim_model(args)
 
     from mocap.errors import SpecificationError
     from mocap.io import load
@@ -132,4 +142,32 @@ def run(args: argparse.Namespace) -> int:
           f"{len(rep['trial']['markers_used'])} markers, uniform scale {rep['uniform_scale']:.3f}, "
           f"{len(rep['undetermined']['lengths'])} length(s) and {len(rep['undetermined']['offsets'])} "
           f"offset(s) not determined by the trial" + (f"; report {args.report}" if args.report else ""))
+    return 0
+
+
+def _scale_opensim_model(args: argparse.Namespace) -> int:
+    """``--model``/``--setup``: OpenSim's Scale problem on the user's model (:func:`retarget.opensim.scale_opensim`)."""
+    import json
+    from pathlib import Path
+
+    import numpy as np
+
+    from mocap.atomic import atomic_write_text
+    from mocap.errors import SpecificationError
+    from retarget.opensim import scale_opensim
+
+    if Path(args.output).suffix.lower() != ".osim":
+        raise SpecificationError(f"-o {args.output}: with --model the scaled model is written as an .osim")
+    if args.setup is None:
+        raise SpecificationError("--model needs --setup SETUP_Scale.xml (the marker pairs and weights to scale by)")
+    result = scale_opensim(args.setup, model=args.model, static=args.trial, output=args.output)
+    rms = None if result.marker_rms is None else round(1e3 * float(result.marker_rms), 3)
+    report = {"trial": str(args.trial), "model": str(args.model), "setup": str(args.setup),
+              "scaled_model": str(args.output), "static_marker_rms_before_placement_mm": rms,
+              "scale_factors": {b: [float(v) for v in np.asarray(f)] for b, f in result.factors.items()}}
+    if args.report:
+        atomic_write_text(args.report, json.dumps(report, indent=1, allow_nan=False) + "\n")
+    print(f"{args.output}: {len(result.factors)} bodies scaled"
+          + (f", static-pose marker RMS {rms:.2f} mm before the markers were placed" if rms is not None else "")
+          + (f"; report {args.report}" if args.report else ""))
     return 0

@@ -29,6 +29,7 @@ examples:
   retarget fit walk.c3d --markerset my_markers.toml -o walk.bvh --report r.json --loss huber
   retarget fit subject01_walk1.trc --subject subject01.json --markerset gait2354 -o walk.bvh --report r.json
   retarget fit run.c3d -o run.bvh --report r.json --method ipopt        # the reference solver
+  retarget fit subject01_walk1.trc --model subject01.osim --setup Setup_IK.xml -o walk.mot --report r.json
 """
 
 
@@ -41,10 +42,16 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     who = parser.add_mutually_exclusive_group()
     who.add_argument("--subject", metavar="SUBJECT.json", help="a calibrated subject (rig JSON)")
     who.add_argument("--rig", default="human", help="a built-in rig (default: human) or a rig .json")
+    who.add_argument("--model", metavar="MODEL.osim",
+                     help="your own OpenSim model: solve OpenSim's IK problem on it and write OUT.mot (OpenSim "
+                          "coordinate names, degrees) and OpenSim's marker-error table beside it")
+    parser.add_argument("--setup", metavar="SETUP.xml",
+                        help="with --model: an OpenSim IK setup (marker and coordinate task weights, time range)")
     parser.add_argument("--markerset", metavar="FILE",
                         help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, "
                              "or OpenSim .xml/.osim")
-    parser.add_argument("-o", "--output", required=True, metavar="OUT.bvh", help="the fitted motion (.bvh)")
+    parser.add_argument("-o", "--output", required=True, metavar="OUT.bvh",
+                        help="the fitted motion (.bvh; with --model, OUT.mot)")
     parser.add_argument("--mot", metavar="OUT.mot", help="also write the joint coordinates as an OpenSim .mot")
     parser.add_argument("--report", required=True, metavar="REPORT.json", help="the fit report")
     parser.add_argument("--plots", metavar="DIR", help="write residual plots (PNG) into DIR")
@@ -94,6 +101,8 @@ def run(args: argparse.Namespace) -> int:
             print(msg, flush=True)
 
     capture = Path(args.capture)
+    if args.model or args.setup:
+        return _fit_opensim_model(args, say)
     if Path(args.output).suffix.lower() != ".bvh":
         raise SpecificationError(f"-o {args.output}: the fitted motion is written as .bvh")
     if args.mot and Path(args.mot).suffix.lower() not in (".mot", ".sto"):
@@ -141,3 +150,27 @@ def run(args: argparse.Namespace) -> int:
     say(f"wrote {Path(args.output).name}" + (f", {Path(args.mot).name}" if args.mot else "")
         + f", {Path(args.report).name}" + (f", plots in {args.plots}" if args.plots else ""))
     return 1 if (args.strict and failing) else 0
+
+
+def _fit_opensim_model(args: argparse.Namespace, say) -> int:
+    """``--model``/``--setup``: OpenSim's IK problem on the user's model (:func:`retarget.opensim.fit_opensim`)."""
+    import json
+    from pathlib import Path
+
+    from mocap.atomic import atomic_write_text
+    from mocap.errors import SpecificationError
+    from retarget.opensim import fit_opensim
+
+    if Path(args.output).suffix.lower() not in (".mot", ".sto"):
+        raise SpecificationError(f"-o {args.output}: with --model the coordinates are written as an OpenSim .mot")
+    if args.up or args.units:
+        raise SpecificationError("--up/--units do not apply with --model: the model and its TRC are OpenSim's (Y up)")
+    result, report = fit_opensim(args.capture, model=args.model, setup=args.setup, output=args.output,
+                                 log=None if args.quiet else say)
+    report = dict(report, capture=Path(args.capture).name, outputs={"mot": Path(args.output).name})
+    atomic_write_text(args.report, json.dumps(report, indent=1, allow_nan=False, default=float) + "\n")
+    rms = report.get("marker_rms_mm", {})
+    say(f"fitted {Path(args.capture).name} on {Path(args.model or '').name or 'the setup model'}: marker RMS "
+        f"mean {rms.get('mean', float('nan')):.2f} mm, max {rms.get('max', float('nan')):.2f} mm; wrote "
+        f"{Path(args.output).name} and {Path(args.report).name}")
+    return 0

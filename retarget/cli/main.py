@@ -15,10 +15,11 @@ import argparse
 import importlib
 import os
 import sys
+import warnings
 from collections.abc import Sequence
 
 from mocap.atomic import write_failure_text
-from mocap.errors import MocapError
+from mocap.errors import MocapError, MocapWarning
 
 __all__ = ["COMMAND_MODULES", "build_parser", "main", "write_failure"]
 
@@ -28,6 +29,7 @@ COMMAND_MODULES = (
     "retarget.cli.info",
     "retarget.cli.convert",
     "retarget.cli.synth",
+    "retarget.cli.clean",
     "retarget.cli.calibrate",
     "retarget.cli.fit",
     "retarget.cli.transfer",
@@ -113,7 +115,12 @@ def main(argv: Sequence[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
-        code = int(args._run(args) or 0)
+        with warnings.catch_warnings():
+            # the project's warnings (a file read although its counts disagree, data that contradict the
+            # stated up axis or unit) are for the user: one line each on stderr, every time
+            warnings.simplefilter("always", MocapWarning)
+            warnings.showwarning = _warning_printer(args.command)
+            code = int(args._run(args) or 0)
         sys.stdout.flush()  # a closed pipe shows here, inside the handler, not at interpreter exit
         return code
     except MocapError as exc:
@@ -127,6 +134,19 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:
         print(f"retarget {args.command}: interrupted", file=sys.stderr)
         return 130
+
+
+def _warning_printer(command: str):
+    """A ``warnings.showwarning`` that prints the project's warnings as ``retarget CMD: warning: …``."""
+    default = warnings.showwarning
+
+    def show(message, category, filename, lineno, file=None, line=None):
+        if issubclass(category, MocapWarning):
+            print(f"retarget {command}: warning: {message}", file=sys.stderr)
+        else:
+            default(message, category, filename, lineno, file, line)
+
+    return show
 
 
 if __name__ == "__main__":  # pragma: no cover
