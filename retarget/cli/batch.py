@@ -63,6 +63,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    help="keyframe error bound, above 0 and at most 1000 mm (default: 10 mm)")
     p.add_argument("--size", type=size_argument, default=(640, 360),
                    help="preview video size WxH, even, 16 to 8192 pixels (default: 640x360)")
+    p.add_argument("--clean", action="store_true",
+                   help="repair spikes and label swaps of each capture before fitting (a few seconds per clip)")
     p.add_argument("--force", action="store_true", help="redo every clip, even complete ones")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
 
@@ -75,7 +77,7 @@ def run(args: argparse.Namespace) -> int:
 
     steps = [s.strip() for s in args.steps.split(",") if s.strip()]
     options = {"tolerance_mm": args.tolerance_mm, "size": f"{args.size[0]}x{args.size[1]}", "rig": args.rig,
-               "markerset": args.markerset}
+               "markerset": args.markerset, "clean": bool(args.clean)}
     subject = args.subject
     inputs = list(args.inputs)
     out = Path(args.out)

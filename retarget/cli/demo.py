@@ -44,6 +44,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     p.add_argument("--size", type=size_argument, default=(1280, 720),
                    help="video size WxH, even, 16 to 8192 pixels (default: 1280x720)")
     p.add_argument("--seed", type=int, default=0, help="random seed of the subject and the artifacts")
+    p.add_argument("--clean", action="store_true",
+                   help="repair the capture's spikes and label swaps before the fit (mocap.clean)")
     p.add_argument("--quiet", action="store_true", help="no progress bars")
 
 

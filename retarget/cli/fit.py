@@ -45,6 +45,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     who.add_argument("--model", metavar="MODEL.osim",
                      help="your own OpenSim model: solve OpenSim's IK problem on it and write OUT.mot (OpenSim "
                           "coordinate names, degrees) and OpenSim's marker-error table beside it")
+    parser.add_argument("--clean", action="store_true",
+                        help="repair spikes and label swaps before fitting (mocap.clean; a few seconds per capture; "
+                             "gaps are not filled: the IK weights missing markers out)")
     parser.add_argument("--setup", metavar="SETUP.xml",
                         help="with --model: an OpenSim IK setup (marker and coordinate task weights, time range)")
     parser.add_argument("--markerset", metavar="FILE",
@@ -124,6 +127,11 @@ def run(args: argparse.Namespace) -> int:
     options = IKOptions(method=args.method, loss=args.loss, robust_scale=args.robust_scale_mm / 1e3,
                         rms_threshold=args.rms_threshold_mm / 1e3, max_threshold=args.max_threshold_mm / 1e3,
                         passes=1 if args.single_pass else 2, compile=False if args.no_compile else None, **kw)
+    if args.clean:
+        from mocap.rigs import Rig
+        from retarget.pipeline.stages import repair_capture
+
+        traj = repair_capture(traj, Rig(rig.skeleton, markers, rig.sites), log=say)
     solver = MarkerIK(markers, options=options, log=say)
     progress = (not args.quiet) and sys.stderr.isatty() and traj.n_frames >= 500
     result = solver.solve(traj, progress=progress, source=capture.name)

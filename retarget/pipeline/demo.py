@@ -53,6 +53,7 @@ class DemoOptions:
     calibration_seconds: float = 20.0
     tolerance_mm: float = 10.0
     progress: bool = True
+    clean: bool = False
 
 
 class _Stages:
@@ -307,7 +308,7 @@ def run_demo(out_dir: str | Path, options: DemoOptions = DemoOptions()) -> dict:
     report["calibration"] = _calibration_figures(subject, fitted, calib_report)
 
     def fit_stage(tick):
-        res = stages.fit_capture(capture, fitted, source=f"{o.motion}.c3d")
+        res = stages.fit_capture(capture, fitted, source=f"{o.motion}.c3d", repair=o.clean)
         save(res.motion, out / f"{o.motion}_fit.bvh")
         stages.write_json(out / "fit_report.json", res.report())
         return res

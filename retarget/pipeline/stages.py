@@ -14,6 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from mocap.atomic import atomic_write_text
+from mocap.clean import CleanOptions, clean_trajectories
 from mocap.errors import SpecificationError
 from mocap.filtering import lowpass_motion
 from mocap.io import load, save
@@ -43,6 +44,7 @@ __all__ = [
     "model_markers_in_capture_order",
     "process_clip",
     "render_preview",
+    "repair_capture",
     "require_samples",
     "smooth_fit",
     "transfer_motion",
@@ -115,11 +117,27 @@ def clean_samples(traj: Trajectories, *, log: Log | None = None) -> Trajectories
     return masked
 
 
+def repair_capture(traj: Trajectories, rig: Rig, *, log: Log | None = None) -> Trajectories:
+    """``traj`` with spikes removed and label swaps undone (:func:`mocap.clean.clean_trajectories`,
+    segments from the rig's marker set), no gap filled: the IK weights missing markers out, and fills
+    measured slightly worse than repairs alone (docs/clean.md)."""
+    result = clean_trajectories(traj, marker_set=rig.markers, options=CleanOptions(fill=()))
+    if log is not None:
+        kinds: dict[str, int] = {}
+        for e in result.events:
+            kinds[e.kind] = kinds.get(e.kind, 0) + 1
+        log("cleaning: " + (", ".join(f"{n} {k}" for k, n in sorted(kinds.items())) or "nothing to repair"))
+    return result.trajectories
+
+
 def fit_capture(traj: Trajectories, rig: Rig, *, source: str | None = None, progress: bool = False,
-                log: Log | None = None) -> IKResult:
-    """Marker IK of a capture on ``rig`` (its skeleton and marker set), after :func:`clean_samples`;
-    returns the IK result."""
-    return MarkerIK(rig.markers).solve(clean_samples(traj, log=log), progress=progress, source=source)
+                log: Log | None = None, repair: bool = False) -> IKResult:
+    """Marker IK of a capture on ``rig`` (its skeleton and marker set), after :func:`clean_samples`
+    and, with ``repair``, :func:`repair_capture`; returns the IK result."""
+    traj = clean_samples(traj, log=log)
+    if repair:
+        traj = repair_capture(traj, rig, log=log)
+    return MarkerIK(rig.markers).solve(traj, progress=progress, source=source)
 
 
 def smooth_fit(motion: Motion, cutoff_hz: float = LOWPASS_HZ) -> Motion:
@@ -215,7 +233,7 @@ def process_clip(job) -> tuple[dict, dict]:
         raise SpecificationError(f"{Path(job.capture).name}: expected a marker capture (.c3d/.trc)")
     require_samples(traj, job.capture)
     rig = capture_rig(job.subject, job.option("rig", "human"), job.option("markerset"))
-    fit = fit_capture(traj, rig, source=Path(job.capture).name)
+    fit = fit_capture(traj, rig, source=Path(job.capture).name, repair=bool(job.option("clean", False)))
     motion = fit.motion
     if "fit" in steps:
         save(motion, out / "fit.bvh")
