@@ -53,7 +53,8 @@ def run(args: argparse.Namespace) -> int:
     from retarget.pipeline.demo import DemoOptions, run_demo
 
     opts = DemoOptions(motion=args.motion, seconds=args.seconds, rate=args.rate, target=args.target,
-                       size=f"{args.size[0]}x{args.size[1]}", seed=args.seed, progress=not args.quiet)
+                       size=f"{args.size[0]}x{args.size[1]}", seed=args.seed, progress=not args.quiet,
+                       clean=args.clean)
     summary = run_demo(args.out, opts)
     print(summary["text"])
     return 0
