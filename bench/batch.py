@@ -32,7 +32,8 @@ def main() -> None:
                                              artifacts=ArtifactSpec.realistic()), rng=i)
             save(traj, root / "in" / f"clip{i}.c3d")
         # warm the compiled-kernel cache so no run pays the one-off code generation
-        run_batch(discover_clips([str(root / "in" / "clip0.c3d")], root / "warm", steps=STEPS), root / "warm", n_workers=1)
+        run_batch(discover_clips([str(root / "in" / "clip0.c3d")], root / "warm", steps=STEPS), root / "warm",
+                  n_workers=1)
 
         def timed(label, **kw):
             out = root / label

@@ -59,7 +59,8 @@ tool.setOutputMotionFileName("ik.mot")
 t0 = time.perf_counter()
 ok = tool.run()
 tool_seconds = time.perf_counter() - t0
-rows = [l.split() for l in open("subject01_ik_marker_errors.sto").read().split("endheader")[1].splitlines()[2:] if l.strip()]
+rows = [l.split() for l in open("subject01_ik_marker_errors.sto").read().split("endheader")[1].splitlines()[2:]
+        if l.strip()]
 rms = [float(r[2]) for r in rows]
 mx = [float(r[3]) for r in rows]
 # the per-frame solves alone
@@ -196,7 +197,8 @@ def main(argv=None) -> int:
         theirs = dict(OPENSIM_REFERENCE)
         theirs["rms_max_mm"] = None
         log("OpenSim could not be run here: its figures below are the stated reference, not a measurement")
-    print(f"subject01 walk, {ours['markers']} markers of OpenSim's IK, {WINDOW[0]}–{WINDOW[1]} s ({ours['frames']} frames)")
+    print(f"subject01 walk, {ours['markers']} markers of OpenSim's IK, {WINDOW[0]}–{WINDOW[1]} s "
+          f"({ours['frames']} frames)")
     print(f"{'':28s}{'ours (calibrate + retarget.ik)':>32s}{'OpenSim IK (Scale tool model)':>32s}")
 
     def row(label, a, b, fmt):
@@ -208,7 +210,8 @@ def main(argv=None) -> int:
     row("per-frame RMS, max (mm)", ours["rms_max_mm"], theirs.get("rms_max_mm"), "{:.1f}")
     row("largest marker error (mm)", ours["marker_max_mm"], theirs.get("marker_max_mm"), "{:.1f}")
     row("frames / s (per-frame solves)", ours["frames_per_second"], theirs.get("frames_per_second"), "{:.0f}")
-    print(f"ours: calibration {ours['calibration_seconds']:.1f} s (static residual {ours['calibration_rms_mm']:.1f} mm); "
+    print(f"ours: calibration {ours['calibration_seconds']:.1f} s "
+          f"(static residual {ours['calibration_rms_mm']:.1f} mm); "
           f"whole walk {ours['frames_per_second_whole_trial']:.0f} frames/s; IK compiled: {ours['compiled']}")
     print(f"OpenSim: {theirs.get('source')}"
           + (f"; InverseKinematicsTool.run() {theirs['tool_seconds']:.2f} s for {theirs['frames']} frames"

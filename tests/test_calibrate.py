@@ -65,7 +65,8 @@ def random_poses(skeleton, rng, frames, *, knots=None, amplitude=0.8):
     hi = np.minimum(np.where(np.isfinite(skeleton.upper), skeleton.upper, 0.0), 1.9)
     mid = 0.5 * (lo + hi)
     t = np.linspace(0.0, 1.0, frames)
-    q = CubicSpline(np.linspace(0, 1, knots), mid + amplitude * (rng.uniform(lo, hi, (knots, skeleton.n_dofs)) - mid))(t)
+    knot_q = mid + amplitude * (rng.uniform(lo, hi, (knots, skeleton.n_dofs)) - mid)
+    q = CubicSpline(np.linspace(0, 1, knots), knot_q)(t)
     q = np.clip(q, skeleton.lower, skeleton.upper)
     root = skeleton.dof_slice(skeleton.roots[0])
     q[:, root] = 0.0

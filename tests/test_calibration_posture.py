@@ -96,7 +96,8 @@ def test_reference_frames_are_the_still_start_not_a_later_hold():
     frames = choose_reference_frames(x, rate=60.0, count=10)
     assert len(frames) == 10 and frames.max() < 40 and 25 not in frames
     assert choose_reference_frames(x, rate=60.0, usable=np.arange(F) >= 30, count=4).min() >= 30
-    assert choose_reference_frames(x, rate=60.0, count=100).max() < 40  # within 15 mm of the start, never the later hold
+    # within 15 mm of the start, never the later hold
+    assert choose_reference_frames(x, rate=60.0, count=100).max() < 40
 
 
 def test_parse_frames():
@@ -247,7 +248,8 @@ def test_cli_posture_options(tmp_path, capsys):
     code = main(["calibrate", str(trial), "--posture", "sitting", "-o", str(out)])
     err = capsys.readouterr().err
     assert code == 2 and "sitting" in err and "relaxed, T, A" in err and "Traceback" not in err
-    assert main(["calibrate", str(trial), "--posture", "none", "-o", str(out), "--report", str(tmp_path / "r.json")]) == 0
+    assert main(["calibrate", str(trial), "--posture", "none", "-o", str(out),
+                 "--report", str(tmp_path / "r.json")]) == 0
     assert json.loads((tmp_path / "r.json").read_text())["reference_posture"] is None
 
 

@@ -285,7 +285,8 @@ def test_errors(tmp_path):
 
 # --- the Khronos validator ------------------------------------------------------------------------
 def _validator_dir() -> Path | None:
-    for cand in (os.environ.get("GLTF_VALIDATOR_DIR"), REPO / ".cache" / "gltf-validator" / "node_modules" / "gltf-validator"):
+    for cand in (os.environ.get("GLTF_VALIDATOR_DIR"),
+                 REPO / ".cache" / "gltf-validator" / "node_modules" / "gltf-validator"):
         if cand and (Path(cand) / "package.json").exists():
             return Path(cand)
     return None

@@ -86,7 +86,8 @@ def mutate(data: bytes, rng: np.random.Generator, ext: str) -> tuple[str, bytes]
         return kind, bytes(b[:pos] + b[pos + int(rng.integers(1, 64)):])
     if kind == "digit":
         region = head if rng.random() < 0.5 else size
-        digits = np.flatnonzero(np.isin(np.frombuffer(data[:region], dtype=np.uint8), np.frombuffer(b"0123456789", np.uint8)))
+        digits = np.flatnonzero(np.isin(np.frombuffer(data[:region], dtype=np.uint8),
+                                        np.frombuffer(b"0123456789", np.uint8)))
         if digits.size == 0:
             return "flip", bytes(b[:-1])
         pos = int(rng.choice(digits))

@@ -151,7 +151,8 @@ def _humanoid(n_spine: int, name: str) -> Skeleton:
         rows.append((f"spine{i}", parent, (0, 0, 0.36 / n_spine if i else 0.1), None, dofs(f"spine{i}")))
         parent = f"spine{i}"
     chest = parent
-    rows += [("neck", chest, (0, 0, 0.36 / n_spine), None, dofs("neck")), ("head", "neck", (0, 0, 0.1), None, dofs("head"))]
+    rows += [("neck", chest, (0, 0, 0.36 / n_spine), None, dofs("neck")),
+             ("head", "neck", (0, 0, 0.1), None, dofs("head"))]
     for s, y in (("l", 1), ("r", -1)):
         rows += [(f"shoulder_{s}", chest, (0, 0.2 * y, 0.3 / n_spine), None, dofs(f"shoulder_{s}")),
                  (f"elbow_{s}", f"shoulder_{s}", (0, 0.3 * y, 0), None, dofs(f"elbow_{s}")),

@@ -189,7 +189,8 @@ def test_bounded_projection_stays_inside_the_limits_and_near_the_best():
     R = rotation_from_dofs(axes, q_true)
     q = project_rotations(axes, R, lo, hi)
     assert np.all(q >= lo - 1e-12) and np.all(q <= hi + 1e-12)
-    cost = np.linalg.norm(Rotation.from_matrix(np.einsum("fab,fcb->fac", rotation_from_dofs(axes, q), R)).as_rotvec(), axis=1)
+    relative = np.einsum("fab,fcb->fac", rotation_from_dofs(axes, q), R)
+    cost = np.linalg.norm(Rotation.from_matrix(relative).as_rotvec(), axis=1)
     clipped = np.clip(q_true, lo, hi)
     cost_clip = np.linalg.norm(Rotation.from_matrix(
         np.einsum("fab,fcb->fac", rotation_from_dofs(axes, clipped), R)).as_rotvec(), axis=1)

@@ -137,7 +137,8 @@ def test_silently_dropped_frames_never_reach_the_path(tmp_path: Path, monkeypatc
 
     monkeypatch.setattr(OpenCVSink, "write", lossy)
     path = tmp_path / "lossy.mp4"
-    with pytest.warns(VideoFormatWarning), pytest.raises(VideoError, match="12 frames were rendered but the file holds 8"):
+    with (pytest.warns(VideoFormatWarning),
+          pytest.raises(VideoError, match="12 frames were rendered but the file holds 8")):
         write_video(path, frames(12), fps=10.0, codec="mp4v", encoder="thread")
     assert leftovers(tmp_path) == []
 
@@ -211,7 +212,8 @@ def test_shared_memory_released_on_every_path(tmp_path: Path):
 
 @needs_dev_shm
 def test_stale_segments_of_dead_runs_are_removed():
-    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], check=True, capture_output=True, text=True)
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], check=True,
+                          capture_output=True, text=True)
     dead_pid = int(dead.stdout)
     alive_pid = os.getppid()
     made = []

@@ -323,7 +323,8 @@ def robot_arm():
     J = [
         {"name": "base", "parent": None, "offset": [0, 0, 0], "dofs": []},
         {"name": "turret", "parent": "base", "offset": [0, 0, 0.10], "dofs": [rot("base_yaw", Z, -170, 170)]},
-        {"name": "upper_arm", "parent": "turret", "offset": [0, 0, 0.25], "dofs": [rot("shoulder_pitch", Y, -100, 100)]},
+        {"name": "upper_arm", "parent": "turret", "offset": [0, 0, 0.25],
+         "dofs": [rot("shoulder_pitch", Y, -100, 100)]},
         {"name": "forearm", "parent": "upper_arm", "offset": [0, 0, 0.40], "dofs": [rot("elbow_pitch", Y, -150, 150)]},
         {"name": "wrist", "parent": "forearm", "offset": [0, 0, 0.35], "dofs": [
             rot("wrist_pitch", Y, -120, 120), rot("wrist_roll", Z, -180, 180)]},
@@ -339,7 +340,8 @@ def robot_arm():
 def car():
     J = [{"name": "chassis", "parent": None, "offset": [0, 0, 0.35], "dofs": [
         trans("chassis_x", X), trans("chassis_y", Y), trans("chassis_z", Z), rot("chassis_yaw", Z, -720, 720)]}]
-    for name, x, y in (("wheel_fl", 1.3, 0.8), ("wheel_fr", 1.3, -0.8), ("wheel_rl", -1.3, 0.8), ("wheel_rr", -1.3, -0.8)):
+    for name, x, y in (("wheel_fl", 1.3, 0.8), ("wheel_fr", 1.3, -0.8),
+                       ("wheel_rl", -1.3, 0.8), ("wheel_rr", -1.3, -0.8)):
         J.append({"name": name, "parent": "chassis", "offset": [x, y, -0.0],
                   "dofs": [rot(f"{name}_spin", Y, None, None)]})
     return {"name": "car",

@@ -1,15 +1,18 @@
 """File formats: one :func:`load` / :func:`save` pair dispatching on the file extension.
 
-========  ==========================================  =====================  ====================
-ext       load() returns                              default units / up     module
-========  ==========================================  =====================  ====================
-``.c3d``  :class:`~mocap.markers.Trajectories`        ``POINT:UNITS``, Z up  :mod:`mocap.io.c3d`
-``.trc``  :class:`~mocap.markers.Trajectories`        ``Units`` header, Y up :mod:`mocap.io.trc`
-``.bvh``  :class:`~mocap.motion.Motion`               guessed, Y up          :mod:`mocap.io.bvh`
-``.mot``  :class:`~mocap.io.mot.CoordinateTable`      degrees → radians      :mod:`mocap.io.mot`
-``.gltf``  :class:`~mocap.motion.Motion` (write: Keyframes or Motion)  metres, Y up  :mod:`mocap.io.gltf`, :mod:`mocap.io.gltf_read`
-``.glb``   :class:`~mocap.motion.Motion` (write: Keyframes or Motion)  metres, Y up  :mod:`mocap.io.gltf`, :mod:`mocap.io.gltf_read`
-========  ==========================================  =====================  ====================
+=========  ==========================================  ======================  =========================
+ext        load() returns                              default units / up      module
+=========  ==========================================  ======================  =========================
+``.c3d``   :class:`~mocap.markers.Trajectories`        ``POINT:UNITS``, Z up   :mod:`mocap.io.c3d`
+``.trc``   :class:`~mocap.markers.Trajectories`        ``Units`` header, Y up  :mod:`mocap.io.trc`
+``.bvh``   :class:`~mocap.motion.Motion`               guessed, Y up           :mod:`mocap.io.bvh`
+``.mot``   :class:`~mocap.io.mot.CoordinateTable`      degrees → radians       :mod:`mocap.io.mot`
+``.gltf``  :class:`~mocap.motion.Motion`               metres, Y up            :mod:`mocap.io.gltf_read`
+``.glb``   :class:`~mocap.motion.Motion`               metres, Y up            :mod:`mocap.io.gltf_read`
+=========  ==========================================  ======================  =========================
+
+:func:`save` writes ``.gltf`` / ``.glb`` with :mod:`mocap.io.gltf`, from a
+:class:`~mocap.keyframes.Keyframes` or a :class:`~mocap.motion.Motion`.
 
 Everything is converted into the internal frame (metres, Z up, radians) and remembers what the file
 used (``Trajectories.source_units/source_up``, ``Motion.meta["source_units"/"source_up"]``). Every
@@ -21,6 +24,7 @@ mm, Z up) and write through a temporary file that is renamed (:mod:`mocap.atomic
 from __future__ import annotations
 
 from pathlib import Path
+from types import ModuleType
 from typing import Any
 
 import numpy as np
@@ -51,8 +55,10 @@ __all__ = [
 #: extension -> module whose ``read(path, **options)`` loads it
 READERS = {".gltf": gltf_read, ".glb": gltf_read, ".bvh": bvh, ".c3d": c3d, ".trc": trc, ".mot": mot, ".sto": mot}
 #: extension -> (accepted object type, module whose ``write(obj, path, **options)`` saves it)
-WRITERS = {".gltf": ((Keyframes, Motion), gltf), ".glb": ((Keyframes, Motion), gltf), ".bvh": (Motion, bvh), ".c3d": (Trajectories, c3d), ".trc": (Trajectories, trc),
-           ".mot": (CoordinateTable, mot), ".sto": (CoordinateTable, mot)}
+WRITERS: dict[str, tuple[type | tuple[type, ...], ModuleType]] = {
+    ".gltf": ((Keyframes, Motion), gltf), ".glb": ((Keyframes, Motion), gltf), ".bvh": (Motion, bvh),
+    ".c3d": (Trajectories, c3d), ".trc": (Trajectories, trc),
+    ".mot": (CoordinateTable, mot), ".sto": (CoordinateTable, mot)}
 
 
 def _suffix(path: Path, table: dict) -> str:

@@ -96,7 +96,8 @@ def summarize(obj: Trajectories | Motion | CoordinateTable, path: str | Path | N
         sk = obj.skeleton
         meta = obj.meta or {}
         out.update({
-            "kind": "motion", "frames": obj.n_frames, "rate": obj.rate, "duration": obj.duration if obj.n_frames else 0.0,
+            "kind": "motion", "frames": obj.n_frames, "rate": obj.rate,
+            "duration": obj.duration if obj.n_frames else 0.0,
             "units": meta.get("source_units", "m"), "up": meta.get("source_up", "Z"),
             "n_joints": sk.n_joints, "n_dofs": sk.n_dofs, "names": list(sk.joint_names),
             "end_sites": list(meta.get("bvh_end_sites", ())), "missing_samples": 0,

@@ -106,7 +106,8 @@ def rig_from_dict(data: dict, *, source: str = "<dict>") -> Rig:
                 axis = C @ _axis(dd["axis"], f"{where}, DOF {dd['name']!r}")
                 if kind == ROTATION:
                     lim = dd.get("limits_deg")
-                    lo, hi = (None, None) if lim is None else (_limit(lim[0], math.pi / 180), _limit(lim[1], math.pi / 180))
+                    lo, hi = ((None, None) if lim is None
+                              else (_limit(lim[0], math.pi / 180), _limit(lim[1], math.pi / 180)))
                     if lim is None and "limits" in dd:
                         lo, hi = (_limit(dd["limits"][0], 1.0), _limit(dd["limits"][1], 1.0))
                 else:

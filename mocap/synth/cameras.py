@@ -91,7 +91,10 @@ class Camera:
         return ok
 
     def undistort(self, pixels: np.ndarray) -> np.ndarray:
-        """``(P, 2)`` pixels → ``(P, 2)`` normalized image coordinates (``cv2.undistortPoints``, iterated to convergence)."""
+        """``(P, 2)`` pixels → ``(P, 2)`` normalized image coordinates.
+
+        By ``cv2.undistortPoints``, iterated to convergence.
+        """
         import cv2
 
         px = np.ascontiguousarray(np.asarray(pixels, dtype=float).reshape(-1, 1, 2))

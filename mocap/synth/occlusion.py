@@ -114,7 +114,8 @@ def hidden_from(camera_centre: np.ndarray, points: np.ndarray, a: np.ndarray, b:
         denom = aa * ee - bb * bb
         s = np.where(denom > 1e-12, np.clip((bb * ff - cc * ee) / np.where(denom > 1e-12, denom, 1.0), 0, 1), 0.0)
         t = (bb * s + ff) / np.maximum(ee, 1e-12)
-        s = np.where(t < 0, np.clip(-cc / np.maximum(aa, 1e-12), 0, 1), np.where(t > 1, np.clip((bb - cc) / np.maximum(aa, 1e-12), 0, 1), s))
+        s = np.where(t < 0, np.clip(-cc / np.maximum(aa, 1e-12), 0, 1),
+                     np.where(t > 1, np.clip((bb - cc) / np.maximum(aa, 1e-12), 0, 1), s))
         t = np.clip(t, 0, 1)
         p1 = C + s[..., None] * d1
         p2 = A[:, None] + t[..., None] * d2

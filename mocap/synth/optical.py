@@ -77,7 +77,8 @@ def triangulate(cameras: tuple[Camera, ...], pixels: np.ndarray, seen: np.ndarra
         proj = pc[..., :2] / z
         r = (proj - xy) * w[..., None]  # (C, n, 2), in pixels
         # d proj / d X = (1/z) [I2 | −proj] R
-        Jc = np.concatenate([np.broadcast_to(np.eye(2), proj.shape[:2] + (2, 2)), -proj[..., None]], axis=-1) / z[..., None]
+        Jc = (np.concatenate([np.broadcast_to(np.eye(2), proj.shape[:2] + (2, 2)), -proj[..., None]], axis=-1)
+              / z[..., None])
         J = np.einsum("cnij,cjk->cnik", Jc, Rs) * w[..., None, None]  # (C, n, 2, 3)
         H = np.einsum("cnij,cnik->njk", J, J)
         g = np.einsum("cnij,cni->nj", J, r)
@@ -86,9 +87,9 @@ def triangulate(cameras: tuple[Camera, ...], pixels: np.ndarray, seen: np.ndarra
     return out, views
 
 
-def optical_capture(cameras: tuple[Camera, ...], markers: np.ndarray, capsule_ends: tuple[np.ndarray, np.ndarray] | None,
-                    radii: np.ndarray | None, *, pixel_noise: float, rng: np.random.Generator,
-                    min_cameras: int = 2) -> OpticalResult:
+def optical_capture(cameras: tuple[Camera, ...], markers: np.ndarray,
+                    capsule_ends: tuple[np.ndarray, np.ndarray] | None, radii: np.ndarray | None, *,
+                    pixel_noise: float, rng: np.random.Generator, min_cameras: int = 2) -> OpticalResult:
     """Film ``markers (F, M, 3)`` (where they physically are) with ``cameras`` and reconstruct them.
 
     ``capsule_ends`` ``(a, b)`` each ``(F, K, 3)`` and ``radii (M, K)`` are the body as occluders

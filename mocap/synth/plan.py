@@ -208,8 +208,9 @@ def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=
     ``ends[(a, b)]`` gives the state where the stretch begins and where it ends (the solved pose at the
     exact toe-off and heel-strike instants, with its joint velocities), so the joint curves are C¹
     with the solved frames whatever the sampling. ``keys = (σ (K,), values (K, len(cols))[, relative (K,)])``
-    are interior key poses (:func:`keyed_hermite`), a relative key being an offset from the start pose; ``bias(sigma (n,), run) -> (n, len(cols))`` is added
-    (it must vanish with zero slope at σ = 0 and 1). A missing end holds the other end's value.
+    are interior key poses (:func:`keyed_hermite`), a relative key being an offset from the start pose;
+    ``bias(sigma (n,), run) -> (n, len(cols))`` is added (it must vanish with zero slope at σ = 0 and 1).
+    A missing end holds the other end's value.
     """
     q = q.copy()
     if keys is None:
@@ -234,7 +235,8 @@ def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=
     return q
 
 
-def _lowest_points(subject: Subject, q: np.ndarray, feet: tuple[Foot, ...], world_T_pelvis: np.ndarray) -> list[np.ndarray]:
+def _lowest_points(subject: Subject, q: np.ndarray, feet: tuple[Foot, ...],
+                   world_T_pelvis: np.ndarray) -> list[np.ndarray]:
     """Per foot, ``(F,)`` the lowest world z of its sites and markers."""
     T = ankle_transforms(subject.skeleton, q, feet, world_T_pelvis)
     return [foot.lowest(T[:, i, :3, 3], T[:, i, :3, :3], q[:, foot.toe_dof]) for i, foot in enumerate(feet)]
@@ -368,7 +370,8 @@ def realize(subject: Subject, feet: tuple[Foot, ...], plan: Plan, times: np.ndar
                         trial = rebuild(trial, i)
                         for run in fold[i]:
                             fold[i][run][k] -= delta
-                    gains.append([(lo2 - lo) / delta for lo2, lo in zip(_lowest_points(subject, trial, feet, pelvis), lows)])
+                    moved = _lowest_points(subject, trial, feet, pelvis)
+                    gains.append([(lo2 - lo) / delta for lo2, lo in zip(moved, lows)])
                 changed = False
                 for i, e in enumerate(ends):
                     for run, ab in e.items():

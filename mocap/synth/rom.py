@@ -106,9 +106,9 @@ def _upper_body(track: KeyTrack, s: float) -> float:
     b(29.0, **{"shoulder_{}_abd": ARMS_DOWN["shoulder_{}_abd"], "shoulder_{}_flex": ARMS_DOWN["shoulder_{}_flex"],
                "elbow_{}_flex": ARMS_DOWN["elbow_{}_flex"]})
     # trunk and pelvis
-    zero = {"spine_lower_flex": 0, "spine_mid_flex": 0, "spine_upper_flex": 0, "spine_lower_bend": 0, "spine_mid_bend": 0,
-                "spine_upper_bend": 0, "spine_mid_twist": 0, "spine_upper_twist": 0, "pelvis_tilt": 0, "pelvis_yaw": 0,
-                "pelvis_x": 0, "pelvis_y": 0, "pelvis_height": 0.99, "neck_flex": 0}
+    zero = {"spine_lower_flex": 0, "spine_mid_flex": 0, "spine_upper_flex": 0, "spine_lower_bend": 0,
+                "spine_mid_bend": 0, "spine_upper_bend": 0, "spine_mid_twist": 0, "spine_upper_twist": 0,
+                "pelvis_tilt": 0, "pelvis_yaw": 0, "pelvis_x": 0, "pelvis_y": 0, "pelvis_height": 0.99, "neck_flex": 0}
     k(29.0, **zero)
     k(30.2, spine_lower_flex=40 * d, spine_mid_flex=27 * d, spine_upper_flex=27 * d, pelvis_tilt=35 * d,
       pelvis_x=-0.12, pelvis_height=0.97, neck_flex=-10 * d)                 # forward bend

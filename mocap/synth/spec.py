@@ -59,7 +59,8 @@ class MotionSpec:
         _check(self.name in MOTION_NAMES, w, f"unknown motion {self.name!r}; available: {', '.join(MOTION_NAMES)}")
         _check(self.seconds is None or (_finite(self.seconds) and 0.1 <= self.seconds <= 600.0), w,
                f"seconds must be in [0.1, 600], got {self.seconds!r}")
-        _check(_finite(self.rate) and 10.0 <= self.rate <= 2000.0, w, f"rate must be in [10, 2000] Hz, got {self.rate!r}")
+        _check(_finite(self.rate) and 10.0 <= self.rate <= 2000.0, w,
+               f"rate must be in [10, 2000] Hz, got {self.rate!r}")
         _check(_finite(self.speed) and 0.5 <= self.speed <= 1.6, w, f"speed must be in [0.5, 1.6], got {self.speed!r}")
 
 
@@ -121,18 +122,23 @@ class ArtifactSpec:
 
     def __post_init__(self) -> None:
         w = "ArtifactSpec"
-        _check(_finite(self.noise_mm) and 0.0 <= self.noise_mm <= 50.0, w, f"noise_mm must be in [0, 50], got {self.noise_mm!r}")
+        _check(_finite(self.noise_mm) and 0.0 <= self.noise_mm <= 50.0, w,
+               f"noise_mm must be in [0, 50], got {self.noise_mm!r}")
         _check(_finite(self.gap_fraction) and 0.0 <= self.gap_fraction <= 0.5, w,
                f"gap_fraction must be in [0, 0.5], got {self.gap_fraction!r}")
         _check(_finite(self.gap_frames_median) and self.gap_frames_median >= 1.0, w, "gap_frames_median must be >= 1")
-        _check(_finite(self.long_gap_share) and 0.0 <= self.long_gap_share <= 1.0, w, "long_gap_share must be in [0, 1]")
+        _check(_finite(self.long_gap_share) and 0.0 <= self.long_gap_share <= 1.0, w,
+               "long_gap_share must be in [0, 1]")
         lo, hi = self.long_gap_seconds
         _check(0.0 < lo <= hi, w, f"long_gap_seconds must be 0 < lo <= hi, got {self.long_gap_seconds!r}")
-        _check(isinstance(self.swaps, int) and 0 <= self.swaps <= 1000, w, f"swaps must be an int in [0, 1000], got {self.swaps!r}")
+        _check(isinstance(self.swaps, int) and 0 <= self.swaps <= 1000, w,
+               f"swaps must be an int in [0, 1000], got {self.swaps!r}")
         a, b = self.swap_frames
-        _check(isinstance(a, int) and isinstance(b, int) and 1 <= a <= b, w, f"swap_frames must be ints 1 <= a <= b, got {self.swap_frames!r}")
+        _check(isinstance(a, int) and isinstance(b, int) and 1 <= a <= b, w,
+               f"swap_frames must be ints 1 <= a <= b, got {self.swap_frames!r}")
         _check(_finite(self.swap_distance_m) and self.swap_distance_m > 0, w, "swap_distance_m must be positive")
-        _check(isinstance(self.spikes, int) and 0 <= self.spikes <= 100000, w, f"spikes must be an int >= 0, got {self.spikes!r}")
+        _check(isinstance(self.spikes, int) and 0 <= self.spikes <= 100000, w,
+               f"spikes must be an int >= 0, got {self.spikes!r}")
         lo, hi = self.spike_cm
         _check(0.0 < lo <= hi, w, f"spike_cm must be 0 < lo <= hi, got {self.spike_cm!r}")
         _check(_finite(self.soft_tissue_mm) and 0.0 <= self.soft_tissue_mm <= 30.0, w,
@@ -185,9 +191,12 @@ class OpticalSpec:
         _check(_finite(self.pixel_noise_px) and 0.0 <= self.pixel_noise_px <= 20.0, w,
                f"pixel_noise_px must be in [0, 20], got {self.pixel_noise_px!r}")
         wd, ht = self.image_size
-        _check(isinstance(wd, int) and isinstance(ht, int) and wd >= 64 and ht >= 64, w, f"image_size must be ints >= 64, got {self.image_size!r}")
-        _check(_finite(self.fov_deg) and 10.0 <= self.fov_deg <= 120.0, w, f"fov_deg must be in [10, 120], got {self.fov_deg!r}")
-        _check(len(self.distortion) == 5 and all(_finite(d) for d in self.distortion), w, "distortion must be 5 finite numbers")
+        _check(isinstance(wd, int) and isinstance(ht, int) and wd >= 64 and ht >= 64, w,
+               f"image_size must be ints >= 64, got {self.image_size!r}")
+        _check(_finite(self.fov_deg) and 10.0 <= self.fov_deg <= 120.0, w,
+               f"fov_deg must be in [10, 120], got {self.fov_deg!r}")
+        _check(len(self.distortion) == 5 and all(_finite(d) for d in self.distortion), w,
+               "distortion must be 5 finite numbers")
         _check(_finite(self.ring_margin_m) and self.ring_margin_m > 0.5, w, "ring_margin_m must be > 0.5")
         _check(len(self.mount_heights_m) == 2 and all(_finite(h) and h > 0.5 for h in self.mount_heights_m), w,
                "mount_heights_m must be two heights > 0.5 m")
@@ -217,9 +226,11 @@ class CaptureSpec:
     def __post_init__(self) -> None:
         for name, kind in (("motion", MotionSpec), ("artifacts", ArtifactSpec), ("optical", OpticalSpec)):
             if not isinstance(getattr(self, name), kind):
-                raise SpecificationError(f"CaptureSpec: {name} must be a {kind.__name__}, got {type(getattr(self, name)).__name__}")
+                raise SpecificationError(f"CaptureSpec: {name} must be a {kind.__name__}, "
+                                         f"got {type(getattr(self, name)).__name__}")
         if not isinstance(self.subject, (SubjectSpec, Rig)):
-            raise SpecificationError(f"CaptureSpec: subject must be a SubjectSpec or a Rig, got {type(self.subject).__name__}")
+            raise SpecificationError("CaptureSpec: subject must be a SubjectSpec or a Rig, "
+                                     f"got {type(self.subject).__name__}")
 
     def replace(self, **changes: Any) -> CaptureSpec:
         return replace(self, **changes)

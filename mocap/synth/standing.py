@@ -218,8 +218,8 @@ def squat(subject: Subject, feet, *, seconds: float, rate: float, speed: float =
     lean = 16 * _D
     for _ in range(4):
         track = KeyTrack(sided(ARMS_DOWN) | {"pelvis_height": 0.99})
-        rest = {"pelvis_height": 0.99, "pelvis_x": 0.0, "pelvis_tilt": 0.0, "spine_lower_flex": 0.0, "spine_mid_flex": 0.0,
-                    "neck_flex": 0.0, "head_flex": 0.0}
+        rest = {"pelvis_height": 0.99, "pelvis_x": 0.0, "pelvis_tilt": 0.0, "spine_lower_flex": 0.0,
+                    "spine_mid_flex": 0.0, "neck_flex": 0.0, "head_flex": 0.0}
         arms_rest = {"shoulder_{}_flex": 4 * _D, "elbow_{}_flex": 12 * _D}
         for t, depth in zip(starts, depths):
             height, shift = crouch(subject, feet, prints, thigh=(1.0 - depth) * 30 * _D, lean=lean)
@@ -244,7 +244,8 @@ def squat(subject: Subject, feet, *, seconds: float, rate: float, speed: float =
 _REACHES = (
     ("forward", {"shoulder_{}_abd": -80 * _D, "shoulder_{}_flex": 88 * _D, "elbow_{}_flex": 5 * _D},
      {"spine_mid_flex": 10 * _D, "pelvis_x": 0.04, "spine_upper_twist": -12 * _D}),
-    ("up", {"shoulder_{}_abd": 85 * _D, "shoulder_{}_flex": 10 * _D, "elbow_{}_flex": 5 * _D, "shoulder_{}_rot": -30 * _D},
+    ("up", {"shoulder_{}_abd": 85 * _D, "shoulder_{}_flex": 10 * _D, "elbow_{}_flex": 5 * _D,
+            "shoulder_{}_rot": -30 * _D},
      {"spine_mid_bend": -8 * _D, "spine_lower_bend": -6 * _D, "pelvis_y": -0.03}),
     ("side", {"shoulder_{}_abd": -5 * _D, "shoulder_{}_flex": 0.0, "elbow_{}_flex": 5 * _D},
      {"spine_mid_bend": 12 * _D, "spine_lower_bend": 8 * _D, "pelvis_y": 0.05}),

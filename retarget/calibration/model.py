@@ -288,8 +288,8 @@ def shape_information(model: CalibrationModel, y: np.ndarray, w: np.ndarray, q: 
     ``y (K, M, 3)``, ``w (K, M)`` as in :class:`JointProblem`; residuals in metres (no σ), so
     ``σ² · inv(information)`` is the covariance of θ for marker noise σ. ``eps`` regularises DOFs no
     marker sees (they do not couple to θ). ``posture (K, D, D)``, the posture prior's Hessian in the
-    same units (times σ²), adds what a stated reference posture tells about the poses (it pins the poses' gauge freedoms,
-    and with them the offsets that only those freedoms left open).
+    same units (times σ²), adds what a stated reference posture tells about the poses (it pins the
+    poses' gauge freedoms, and with them the offsets that only those freedoms left open).
     """
     S, M = model.n_scales, model.marker_set.n_markers
     D = model.skeleton.n_dofs

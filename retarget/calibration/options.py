@@ -124,7 +124,8 @@ class CalibrationOptions:
         if self.solver not in ("lm", "ipopt"):
             raise SpecificationError(f"solver must be 'lm' or 'ipopt', got {self.solver!r}")
         if self.reference_posture is not None and not isinstance(self.reference_posture, ReferencePosture):
-            raise SpecificationError(f"reference_posture must be a ReferencePosture, got {type(self.reference_posture).__name__}")
+            raise SpecificationError("reference_posture must be a ReferencePosture, "
+                                     f"got {type(self.reference_posture).__name__}")
         if self.initial_poses not in ("auto", "ik", "own"):
             raise SpecificationError(f"initial_poses must be 'auto', 'ik' or 'own', got {self.initial_poses!r}")
 

@@ -179,8 +179,8 @@ def finite_mm(v: float) -> float | None:
 def options_dict(opts: CalibrationOptions) -> dict:
     out = {}
     for k in ("n_frames", "static", "height", "template_height", "noise", "offset_prior", "scale_prior", "scale_bounds",
-              "offset_bound", "symmetry", "chain_prior", "spine_coupling", "pose_prior", "undetermined_tol", "still_tol_deg", "max_iter",
-              "solver", "initial_poses"):
+              "offset_bound", "symmetry", "chain_prior", "spine_coupling", "pose_prior", "undetermined_tol",
+              "still_tol_deg", "max_iter", "solver", "initial_poses"):
         v = getattr(opts, k)
         out[k] = list(v) if isinstance(v, tuple) else v
     out["frames"] = None if opts.frames is None else [int(f) for f in opts.frames]

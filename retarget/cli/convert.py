@@ -60,7 +60,8 @@ def run(args: argparse.Namespace) -> int:
         read_frame = (obj.source_units, obj.source_up)
     elif isinstance(obj, Motion):
         if ext not in (".bvh", ".trc", ".c3d"):
-            raise SpecificationError(f"{src.name} holds a motion; it converts to .bvh, .trc or .c3d, not {ext or 'nothing'}")
+            raise SpecificationError(f"{src.name} holds a motion; it converts to .bvh, .trc or .c3d, "
+                                     f"not {ext or 'nothing'}")
         what = f"{obj.skeleton.n_joints} joints × {obj.n_frames} frames @ {obj.rate:.6g} Hz"
         read_frame = (obj.meta.get("source_units", "m"), obj.meta.get("source_up", "Z"))
     elif isinstance(obj, CoordinateTable):

@@ -42,7 +42,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     who = parser.add_mutually_exclusive_group()
     who.add_argument("--subject", metavar="SUBJECT.json", help="a calibrated subject (rig JSON)")
     who.add_argument("--rig", default="human", help="a built-in rig (default: human) or a rig .json")
-    parser.add_argument("--markerset", metavar="FILE", help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, or OpenSim .xml/.osim")
+    parser.add_argument("--markerset", metavar="FILE",
+                        help="marker set replacing the rig's: a built-in name (gait2354), .toml/.json, "
+                             "or OpenSim .xml/.osim")
     parser.add_argument("-o", "--output", required=True, metavar="OUT.bvh", help="the fitted motion (.bvh)")
     parser.add_argument("--mot", metavar="OUT.mot", help="also write the joint coordinates as an OpenSim .mot")
     parser.add_argument("--report", required=True, metavar="REPORT.json", help="the fit report")

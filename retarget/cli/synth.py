@@ -61,7 +61,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     g.add_argument("--subject", metavar="SUBJECT.json", help="capture this subject (rig JSON) instead of drawing one")
     g.add_argument("--subject-scale", type=nonneg_float, metavar="S",
                    help="draw each segment's length scale within ±S (e.g. 0.15)")
-    g.add_argument("--height-scale", type=positive_float, metavar="H", help="overall size of the drawn subject (default: 1)")
+    g.add_argument("--height-scale", type=positive_float, metavar="H",
+                   help="overall size of the drawn subject (default: 1)")
     g.add_argument("--misplace-mm", type=nonneg_float, metavar="MM",
                    help="move each marker's true offset along the skin by up to MM millimetres")
     g.add_argument("--subject-out", metavar="SUBJECT.json", help="also write the true subject (rig JSON)")
@@ -147,7 +148,8 @@ def run(args: argparse.Namespace) -> int:
     else:
         sc = truth.segment_scales
         mis = np.linalg.norm(truth.marker_offsets - truth.nominal_marker_offsets, axis=1)
-        print(f"subject: segment scales {sc.min():.3f}..{sc.max():.3f}, markers misplaced up to {mis.max() * 1000:.1f} mm")
+        print(f"subject: segment scales {sc.min():.3f}..{sc.max():.3f}, "
+              f"markers misplaced up to {mis.max() * 1000:.1f} mm")
     parts = []
     if artifacts.noise_mm:
         parts.append(f"noise {artifacts.noise_mm:g} mm")
@@ -161,8 +163,9 @@ def run(args: argparse.Namespace) -> int:
         parts.append(f"soft tissue {artifacts.soft_tissue_mm:g} mm (rms {s['soft_tissue_rms_mm']:.2f} mm)")
     print("artifacts: " + (", ".join(parts) if parts else "none (clean capture)"))
     if args.cameras:
-        print(f"optical: {args.cameras} cameras, {args.pixel_noise:g} px noise; occluded {100 * s['occluded_fraction']:.2f} % "
-              f"of samples; 3-D error median {s['measurement_error_median_mm']:.3f} mm, "
+        print(f"optical: {args.cameras} cameras, {args.pixel_noise:g} px noise; "
+              f"occluded {100 * s['occluded_fraction']:.2f} % of samples; "
+              f"3-D error median {s['measurement_error_median_mm']:.3f} mm, "
               f"p95 {s['measurement_error_p95_mm']:.3f} mm")
     written = [f"{out} (converted from metres, Z up to {units}, {up} up)", str(truth_path)]
     if args.subject_out:

@@ -84,7 +84,8 @@ def build_report(result) -> dict:
         "reinitialised_frames": [int(f) for f in np.flatnonzero(result.reinitialised)],
         "limit_violations": int(violations),
         "seconds": round(float(result.seconds), 4),
-        "frames_per_second": round(float(result.frames_per_second), 1) if math.isfinite(result.frames_per_second) else None,
+        "frames_per_second": (round(float(result.frames_per_second), 1)
+                              if math.isfinite(result.frames_per_second) else None),
         "summary": {
             "marker_rms_mm_mean": _scalar_mm(float(finite_rms.mean())) if finite_rms.size else None,
             "marker_rms_mm_max": _scalar_mm(float(np.nanmax(rms))) if finite_rms.size else None,
@@ -127,8 +128,10 @@ def plot_report(result, directory: str | Path) -> list[Path]:
     xs = np.arange(M)
     ax.bar(xs, np.nan_to_num(per_rms), color="#4C72B0", label="RMS over frames")
     ax.scatter(xs, per_max, marker="_", s=120, color="#C44E52", label="largest", zorder=3)
-    ax.axhline(o.rms_threshold * 1e3, color="#4C72B0", ls="--", lw=1, label=f"RMS threshold {o.rms_threshold * 1e3:g} mm")
-    ax.axhline(o.max_threshold * 1e3, color="#C44E52", ls="--", lw=1, label=f"max threshold {o.max_threshold * 1e3:g} mm")
+    ax.axhline(o.rms_threshold * 1e3, color="#4C72B0", ls="--", lw=1,
+               label=f"RMS threshold {o.rms_threshold * 1e3:g} mm")
+    ax.axhline(o.max_threshold * 1e3, color="#C44E52", ls="--", lw=1,
+               label=f"max threshold {o.max_threshold * 1e3:g} mm")
     ax.set_xticks(xs, result.marker_names, rotation=90, fontsize=7)
     ax.set_ylabel("marker error (mm)")
     ax.set_title("Residual per marker")
@@ -146,8 +149,10 @@ def plot_report(result, directory: str | Path) -> list[Path]:
     fig, ax = plt.subplots(figsize=(9, 3.6), dpi=110)
     ax.plot(t, rms, lw=1, color="#4C72B0", label="RMS")
     ax.plot(t, mx, lw=1, color="#C44E52", label="max")
-    ax.axhline(o.rms_threshold * 1e3, color="#4C72B0", ls="--", lw=1, label=f"RMS threshold {o.rms_threshold * 1e3:g} mm")
-    ax.axhline(o.max_threshold * 1e3, color="#C44E52", ls="--", lw=1, label=f"max threshold {o.max_threshold * 1e3:g} mm")
+    ax.axhline(o.rms_threshold * 1e3, color="#4C72B0", ls="--", lw=1,
+               label=f"RMS threshold {o.rms_threshold * 1e3:g} mm")
+    ax.axhline(o.max_threshold * 1e3, color="#C44E52", ls="--", lw=1,
+               label=f"max threshold {o.max_threshold * 1e3:g} mm")
     bad = np.isin(result.status, ["too_few_markers", "failed"])
     if bad.any():
         ax.fill_between(t, 0, 1, where=bad, transform=ax.get_xaxis_transform(), color="0.85", label="not solved")

@@ -223,7 +223,8 @@ def _complete_by_topology(skeleton: Skeleton, labels: dict[str, str], fixed: set
             key, ka, kb = f"{mid}_{side}", f"{a}_{side}", f"{b}_{side}"
             if key in labels or ka not in labels or kb not in labels:
                 continue
-            chain = skeleton.chain(labels[kb], start=labels[ka]) if skeleton.ancestors[idx(labels[kb]), idx(labels[ka])] else []
+            chain = (skeleton.chain(labels[kb], start=labels[ka])
+                     if skeleton.ancestors[idx(labels[kb]), idx(labels[ka])] else [])
             inner = [j for j in chain[1:-1] if skeleton.joint_names[j] not in exclude]
             if inner:
                 seg = np.linalg.norm(np.diff(positions[chain], axis=0), axis=1)

@@ -68,9 +68,12 @@ def summary_text(out: Path, r: dict) -> str:
     return "\n".join([
         f"demo written to {out}/",
         f"  calibration: segment lengths off by {c['segment_length_error_mm']['median']:.1f} mm median "
-        f"({c['segment_length_error_mm']['max']:.1f} max), marker offsets {c['marker_offset_error_mm']['median']:.1f} mm median",
-        f"  fit: marker RMS {f['marker_rms_mm']['mean']:.1f} mm mean, joint angles {f['joint_angle_error_deg_mean']:.2f}° "
-        f"and joint centres {f['joint_centre_error_mm_mean']:.1f} mm from the truth, {f['frames_per_second']:.0f} frames/s",
+        f"({c['segment_length_error_mm']['max']:.1f} max), "
+        f"marker offsets {c['marker_offset_error_mm']['median']:.1f} mm median",
+        f"  fit: marker RMS {f['marker_rms_mm']['mean']:.1f} mm mean, "
+        f"joint angles {f['joint_angle_error_deg_mean']:.2f}° "
+        f"and joint centres {f['joint_centre_error_mm_mean']:.1f} mm from the truth, "
+        f"{f['frames_per_second']:.0f} frames/s",
         f"  transfer: foot skating {_fmt(t['foot_skating_mm'])} mm (plain copy {_fmt(t['foot_skating_naive_mm'])} mm), "
         f"penetration {_fmt(t['floor_penetration_mm'])} mm, {t['limit_violations']} limit violations",
         f"  keys: {k['keys']} of {k['frames']} frames ({100 * k['ratio']:.1f} %), max error {k['max_error_mm']:.1f} mm",
