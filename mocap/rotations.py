@@ -7,6 +7,7 @@ vectors. Quaternions are scalar-last ``(x, y, z, w)`` (the order of ``scipy.spat
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = [
     "AXIS_VECTORS",
@@ -30,7 +31,7 @@ AXIS_VECTORS = {
 }
 
 
-def skew(v: np.ndarray) -> np.ndarray:
+def skew(v: npt.ArrayLike) -> np.ndarray:
     """Cross-product matrix ``[v]×`` with ``skew(v) @ u == cross(v, u)``; ``v (..., 3) -> (..., 3, 3)``."""
     v = np.asarray(v, dtype=float)
     z = np.zeros(v.shape[:-1])
@@ -40,7 +41,7 @@ def skew(v: np.ndarray) -> np.ndarray:
     )
 
 
-def matrix_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+def matrix_from_axis_angle(axis: npt.ArrayLike, angle: npt.ArrayLike) -> np.ndarray:
     """Rodrigues' formula, the seed's ``R(θ, w) l = l cos θ + (1 − cos θ)(w·l) w + (w × l) sin θ``.
 
     Parameters
@@ -60,7 +61,7 @@ def matrix_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     return c * np.eye(3) + (1.0 - c) * outer + s * skew(axis)
 
 
-def matrix_from_euler(order: str, angles: np.ndarray) -> np.ndarray:
+def matrix_from_euler(order: str, angles: npt.ArrayLike) -> np.ndarray:
     """Product ``R(order[0], a0) @ R(order[1], a1) @ …`` (intrinsic rotations, the BVH convention).
 
     ``order`` is a string of axis letters such as ``"ZXY"``; ``angles (..., len(order))`` radians.
@@ -74,7 +75,7 @@ def matrix_from_euler(order: str, angles: np.ndarray) -> np.ndarray:
     return out
 
 
-def euler_from_matrix(order: str, matrix: np.ndarray) -> np.ndarray:
+def euler_from_matrix(order: str, matrix: npt.ArrayLike) -> np.ndarray:
     """Inverse of :func:`matrix_from_euler` for three distinct axes; ``(..., 3, 3) -> (..., 3)`` radians."""
     # scipy is imported on use: it costs a few tenths of a second of every command's start-up
     from scipy.spatial.transform import Rotation
@@ -89,12 +90,12 @@ def euler_from_matrix(order: str, matrix: np.ndarray) -> np.ndarray:
     return angles.reshape(m.shape[:-2] + (3,))
 
 
-def wrap_angle(a: np.ndarray) -> np.ndarray:
+def wrap_angle(a: npt.ArrayLike) -> np.ndarray:
     """Angles wrapped into ``[−π, π)`` radians."""
     return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def matrix_from_axes_angles(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
+def matrix_from_axes_angles(axes: npt.ArrayLike, angles: npt.ArrayLike) -> np.ndarray:
     """Product ``R(a₁, θ₁) R(a₂, θ₂) …`` of rotations about ordered axes (a joint's rotation DOFs).
 
     Parameters
@@ -114,7 +115,7 @@ def matrix_from_axes_angles(axes: np.ndarray, angles: np.ndarray) -> np.ndarray:
     return out
 
 
-def tait_bryan_angles(axes: np.ndarray, R: np.ndarray, *, first_at_lock: np.ndarray | float = 0.0
+def tait_bryan_angles(axes: npt.ArrayLike, R: npt.ArrayLike, *, first_at_lock: npt.ArrayLike = 0.0
                       ) -> np.ndarray:
     """Both solutions θ of ``R(a₁, θ₁) R(a₂, θ₂) R(a₃, θ₃) = R`` for three orthonormal axes.
 

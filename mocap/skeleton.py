@@ -13,6 +13,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap.arrays import frozen_array
 from mocap.errors import SpecificationError
@@ -82,7 +83,8 @@ class Skeleton:
     offsets : array (J, 3), metres
         Origin of each joint in its parent's frame (for a root: in the world).
     rest_rotations : array (J, 3, 3) or None
-        Orientation of each joint's frame in its parent's frame at rest (identity if None).
+        Orientation of each joint's frame in its parent's frame at rest (identity if None; the
+        attribute is always the array).
     joint_dofs : sequence (length J) of sequences of :class:`Dof`
         Each joint's degrees of freedom in the order they are applied.
     name : str
@@ -92,7 +94,7 @@ class Skeleton:
     joint_names: tuple[str, ...]
     parents: np.ndarray
     offsets: np.ndarray
-    rest_rotations: np.ndarray | None
+    rest_rotations: np.ndarray
     joint_dofs: tuple[tuple[Dof, ...], ...]
     name: str = "skeleton"
     # derived, filled in __post_init__
@@ -103,6 +105,20 @@ class Skeleton:
     lower: np.ndarray = field(init=False, repr=False)
     upper: np.ndarray = field(init=False, repr=False)
     ancestors: np.ndarray = field(init=False, repr=False)
+
+    # Written out (the dataclass keeps it) because the constructor takes ``rest_rotations=None`` for
+    # identities, while the attribute is always an array: the generated one would type both alike.
+    def __init__(self, joint_names: Sequence[str], parents: npt.ArrayLike, offsets: npt.ArrayLike,
+                 rest_rotations: npt.ArrayLike | None, joint_dofs: Sequence[Sequence[Dof]],
+                 name: str = "skeleton") -> None:
+        set_ = object.__setattr__
+        set_(self, "joint_names", joint_names)
+        set_(self, "parents", parents)
+        set_(self, "offsets", offsets)
+        set_(self, "rest_rotations", rest_rotations)
+        set_(self, "joint_dofs", joint_dofs)
+        set_(self, "name", name)
+        self.__post_init__()
 
     def __post_init__(self) -> None:
         names = tuple(str(n) for n in self.joint_names)

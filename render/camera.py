@@ -11,6 +11,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap.arrays import frozen_array
 from render.transforms import (
@@ -121,8 +122,8 @@ class PinholeCamera:
         return cls(intrinsics, invert_rigid(camera_T_world), **kw)
 
     @classmethod
-    def looking_at(cls, intrinsics: Intrinsics, eye: np.ndarray, target: np.ndarray,
-                   up: np.ndarray = (0.0, 0.0, 1.0), **kw: float) -> PinholeCamera:
+    def looking_at(cls, intrinsics: Intrinsics, eye: npt.ArrayLike, target: npt.ArrayLike,
+                   up: npt.ArrayLike = (0.0, 0.0, 1.0), **kw: float) -> PinholeCamera:
         """A camera at ``eye`` looking at ``target`` with world ``up`` up in the image (Z by default)."""
         return cls(intrinsics, look_at(eye, target, up), **kw)
 

@@ -93,7 +93,9 @@ class Panel:
 
     @property
     def n_frames(self) -> int:
-        return int((self.world_T_joint if self.world_T_joint is not None else self.markers).shape[0])
+        shown = self.world_T_joint if self.world_T_joint is not None else self.markers
+        assert shown is not None  # __post_init__ refuses a panel with neither
+        return int(shown.shape[0])
 
     def points(self) -> np.ndarray:
         """Everything drawn, ``(F, N, 3)`` metres (for framing and following)."""
@@ -109,7 +111,7 @@ class Panel:
         """Marker RMS per frame ``(F,)`` metres: ``rms`` if given, else from the model markers."""
         if self.rms is not None:
             return self.rms
-        if self.model_markers is not None:
+        if self.model_markers is not None and self.markers is not None:  # model markers come with markers
             return marker_rms(marker_residuals(self.markers, self.model_markers))
         return None
 
@@ -144,8 +146,9 @@ class _PanelScene:
     def __init__(self, panel: Panel, index: int, spec: ClipSpec, intrinsics: Intrinsics, rate: float) -> None:
         self.panel = panel
         self.root = Group(name=f"panel{index}")
-        self.skeleton = self.markers = None
-        if panel.world_T_joint is not None:
+        self.skeleton: SkeletonView | None = None
+        self.markers: MarkerView | None = None
+        if panel.world_T_joint is not None and panel.parents is not None:  # parents come with poses
             style = panel.skeleton_style
             if style == SkeletonStyle():  # default style: a colour per panel
                 style = SkeletonStyle(bone_color=SKELETON_COLORS[index % len(SKELETON_COLORS)])
@@ -177,9 +180,9 @@ class _PanelScene:
     def update(self, f: int) -> PinholeCamera:
         p = self.panel
         f = min(f, p.n_frames - 1)
-        if self.skeleton is not None:
+        if self.skeleton is not None and p.world_T_joint is not None:
             self.skeleton.update(p.world_T_joint[f])
-        if self.markers is not None:
+        if self.markers is not None and p.markers is not None:
             self.markers.update(p.markers[f], None if p.model_markers is None else p.model_markers[f])
         if self.trails is not None:
             self.trails.update(f)
@@ -258,8 +261,8 @@ class ClipRenderer:
                           scale=max(0.45, h / 1000.0))
         if not self.spec.hud:
             return
-        k = next((k for k, r in enumerate(self._rms) if r is not None), None)
-        rms = None if k is None else self._rms[k]
+        first = next((i for i, r in enumerate(self._rms) if r is not None), None)
+        rms = None if first is None else self._rms[first]
         lines = hud_lines(clip=self.spec.clip_name or "clip", frame=f, n_frames=self.n_source_frames,
                           time=f / self.rate, rms=None if rms is None else rms[min(f, len(rms) - 1)])
         scale = max(0.4, h / 1300.0)

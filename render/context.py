@@ -7,6 +7,7 @@ The context is created on first use, so ``import render`` works on machines with
 from __future__ import annotations
 
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -25,7 +26,8 @@ def gl_context(*, fresh: bool = False):  # -> moderngl.Context
     try:
         import moderngl
 
-        ctx = moderngl.create_standalone_context(backend="egl", require=330)
+        # moderngl-stubs type every **settings value as a dict; the library takes a backend name
+        ctx = moderngl.create_standalone_context(backend="egl", require=330)  # type: ignore[arg-type]
     except Exception as exc:  # ImportError, or the EGL library/driver is missing or refused
         raise GLContextError(
             f"cannot create a headless OpenGL context through EGL ({type(exc).__name__}: {exc}). "
@@ -37,7 +39,7 @@ def gl_context(*, fresh: bool = False):  # -> moderngl.Context
     return ctx
 
 
-_parking: dict[int, object] = {}
+_parking: dict[int, tuple[Any, Any]] = {}
 
 
 def parking_framebuffer(ctx):

@@ -9,6 +9,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from render.camera import Intrinsics
 from render.geometry import box, cylinder
@@ -28,7 +29,7 @@ __all__ = ["Car", "DemoWalk", "RobotArmScene", "SkeletonScene", "camera_node", "
 _Y = np.array([0.0, 1.0, 0.0])
 
 
-def camera_node(intrinsics: Intrinsics, eye: np.ndarray, target: np.ndarray, name: str = "camera") -> Camera:
+def camera_node(intrinsics: Intrinsics, eye: npt.ArrayLike, target: npt.ArrayLike, name: str = "camera") -> Camera:
     """A :class:`Camera` node at ``eye`` looking at ``target`` (world Z up)."""
     return Camera(intrinsics, local=look_at(eye, target), name=name)
 
@@ -76,7 +77,7 @@ class Car:
         for s in self.spins:
             s.local = spin
 
-    def scene(self, intrinsics: Intrinsics, *, eye: np.ndarray = (4.0, -6.0, 2.5)) -> Group:
+    def scene(self, intrinsics: Intrinsics, *, eye: npt.ArrayLike = (4.0, -6.0, 2.5)) -> Group:
         """The car with a camera and the light, ready for :meth:`render.gl.Renderer.render`."""
         return Group(self.root, camera_node(intrinsics, eye, [0.0, 0.0, 0.5]), Light(), name="car-scene")
 

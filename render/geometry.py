@@ -91,6 +91,7 @@ class Mesh:
 
     def vertex_data(self) -> np.ndarray:
         """Interleaved ``(V, 7)`` float32: position, normal, end flag (the layout the renderer uploads)."""
+        assert self.ends is not None  # __post_init__ fills in the zeros
         return np.hstack([self.positions, self.normals, self.ends[:, None]]).astype(np.float32)
 
 
@@ -176,7 +177,9 @@ def box(size: tuple[float, float, float] = (1.0, 1.0, 1.0)) -> Mesh:
     half = np.asarray(size, dtype=float) / 2.0
     if half.shape != (3,) or np.any(half <= 0):
         raise ValueError(f"box: size must be three positive lengths, got {size}")
-    pos, nrm, tris = [], [], []
+    pos: list[np.ndarray] = []
+    nrm: list[np.ndarray] = []
+    tris: list[np.ndarray] = []
     for axis in range(3):
         for sign in (1.0, -1.0):
             n = np.zeros(3)

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 from collections.abc import Sequence
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -40,6 +41,9 @@ from render.light import DEFAULT_LIGHT, DirectionalLight
 from render.material import Color, as_color
 from render.scene import Node, collect
 from render.shadow import light_clip_T_world
+
+if TYPE_CHECKING:  # the module imports without moderngl; the context is made at first use
+    import moderngl
 
 __all__ = ["BACKGROUND", "FrameStats", "Renderer", "View", "gl_context"]
 
@@ -79,10 +83,10 @@ class _Prepared:
     ground: Ground | None
     light: DirectionalLight
     batches: list[Batch]
-    slots: list
+    slots: list[_InstanceSlot]
     shadows: bool
     light_T_world: np.ndarray = field(default_factory=lambda: np.eye(4))
-    shadow_tex: object = None
+    shadow_tex: moderngl.Texture | None = None  # set by _prepare
 
 
 class _InstanceSlot:
@@ -90,7 +94,10 @@ class _InstanceSlot:
 
     def __init__(self) -> None:
         self.capacity = 0
-        self.buffer = self.vao = self.shadow_vao = None
+        # made on the first growth in Renderer._slot, released and remade on each later one
+        self.buffer: moderngl.Buffer | None = None
+        self.vao: moderngl.VertexArray | None = None
+        self.shadow_vao: moderngl.VertexArray | None = None
         self.staging = np.zeros((0, _INSTANCE_FLOATS), np.float32)
 
 
@@ -218,6 +225,7 @@ class Renderer:
         st[:, :16] = batch.transforms.transpose(0, 2, 1).reshape(k, 16)
         st[:, 16:19] = batch.colors
         st[:, 19] = batch.extends
+        assert slot.buffer is not None  # grown above: a batch drawn has instances
         slot.buffer.write(st)
         return slot
 
@@ -268,7 +276,8 @@ class Renderer:
         camera = view.camera or (draw.cameras[0] if draw.cameras else None)
         if camera is None:
             raise RenderError("Renderer.render: no camera given and the scene has no Camera node")
-        vp = tuple(int(v) for v in (view.viewport or (0, 0, self.width, self.height)))
+        x0, y0, w, h = (int(v) for v in (view.viewport or (0, 0, self.width, self.height)))
+        vp = (x0, y0, w, h)
         k = camera.intrinsics
         if (k.width, k.height) != (vp[2], vp[3]):
             raise RenderError(f"Renderer.render: camera intrinsics are {k.width}x{k.height} but the viewport "
@@ -282,11 +291,11 @@ class Renderer:
         batches = [b for b in draw.batches if b.n_instances > 0]
         if view.ground is not None and view.ground.axes:
             batches.append(axis_triad(view.ground.axis_length))
-        bounds = draw.bounds()
-        shadows = bool(light.shadows and bounds is not None)
+        bounds = draw.bounds() if light.shadows else None
+        shadows = bounds is not None
         slots = [self._slot(b, shadows) for b in batches]  # upload every instance array once
         p = _Prepared(index, draw, camera, vp, view.ground, light, batches, slots, shadows)
-        if shadows:
+        if bounds is not None:
             centre, radius = bounds
             p.light_T_world = light_clip_T_world(light.direction, centre, max(radius, 0.25) * 1.05)
             p.shadow_tex = self._shadow_pass(batches, slots, light, p.light_T_world, stats)
@@ -301,6 +310,7 @@ class Renderer:
         ctx.enable(ctx.DEPTH_TEST)
         light, camera = p.light, p.camera
         clip_T_world = camera.clip_T_world()
+        assert p.shadow_tex is not None  # _prepare sets it
         p.shadow_tex.use(location=0)
         common = {
             "u_light_dir": tuple(light.direction),
@@ -328,6 +338,7 @@ class Renderer:
             m = batch.material
             prog["u_material"].value = (m.ambient, m.diffuse, m.specular, m.shininess)
             prog["u_unlit"].value = bool(m.unlit)
+            assert slot.vao is not None  # _prepare grew every slot
             slot.vao.render(instances=batch.n_instances)
             stats.draw_calls += 1
             stats.instances += batch.n_instances
@@ -340,7 +351,7 @@ class Renderer:
                                                        p.light_T_world if p.shadows else None, self.background)
 
     def _shadow_pass(self, batches: list[Batch], slots: list[_InstanceSlot], light: DirectionalLight,
-                     light_T_world: np.ndarray, stats: FrameStats) -> object:
+                     light_T_world: np.ndarray, stats: FrameStats) -> moderngl.Texture:
         tex, fbo = self._shadow_map(light.shadow_size)
         ctx = self._ctx
         fbo.use()
@@ -353,6 +364,7 @@ class Renderer:
         for batch, slot in zip(batches, slots, strict=True):
             if batch.material.unlit or not batch.material.casts_shadow:
                 continue
+            assert slot.shadow_vao is not None  # _prepare grew every slot
             slot.shadow_vao.render(instances=batch.n_instances)
             stats.draw_calls += 1
         ctx.polygon_offset = (0.0, 0.0)

@@ -3,11 +3,12 @@
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["light_clip_T_world", "shadow_footprint"]
 
 
-def light_clip_T_world(direction: np.ndarray, centre: np.ndarray, radius: float) -> np.ndarray:
+def light_clip_T_world(direction: npt.ArrayLike, centre: npt.ArrayLike, radius: float) -> np.ndarray:
     """``(4, 4)`` orthographic light view-projection enclosing the sphere (``centre (3,)``, ``radius`` m).
 
     Light clip x, y, z = ``(axes . (p - centre)) / radius`` with the light's z axis along

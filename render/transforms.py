@@ -7,6 +7,7 @@ axes and returns ``float64`` arrays; nothing here touches OpenGL.
 from __future__ import annotations
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap.rotations import matrix_from_axis_angle as matrix_from_axis_angle_3
 from mocap.rotations import matrix_from_euler
@@ -25,7 +26,7 @@ __all__ = [
 ]
 
 
-def matrix_from_translation(t: np.ndarray) -> np.ndarray:
+def matrix_from_translation(t: npt.ArrayLike) -> np.ndarray:
     """``Translate(t)``: ``t (..., 3)`` metres -> ``(..., 4, 4)``."""
     t = np.asarray(t, dtype=float)
     out = np.zeros(t.shape[:-1] + (4, 4))
@@ -34,7 +35,7 @@ def matrix_from_translation(t: np.ndarray) -> np.ndarray:
     return out
 
 
-def matrix_from_scale(s: np.ndarray | float) -> np.ndarray:
+def matrix_from_scale(s: npt.ArrayLike) -> np.ndarray:
     """``Scale(s)``: ``s (..., 3)`` or a scalar (uniform) -> ``(..., 4, 4)``."""
     s = np.asarray(s, dtype=float)
     if s.ndim == 0:
@@ -54,7 +55,7 @@ def matrix_from_rotation(r: np.ndarray) -> np.ndarray:
     return out
 
 
-def _rotation3_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+def _rotation3_from_axis_angle(axis: npt.ArrayLike, angle: npt.ArrayLike) -> np.ndarray:
     """Rodrigues (``mocap.rotations``) for axes of any length; a zero axis gives the identity."""
     axis = np.asarray(axis, dtype=float)
     norm = np.linalg.norm(axis, axis=-1, keepdims=True)
@@ -62,7 +63,7 @@ def _rotation3_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarra
     return matrix_from_axis_angle_3(u, np.where(norm[..., 0] > 0, angle, 0.0))
 
 
-def matrix_from_axis_angle(axis: np.ndarray, angle: np.ndarray | float) -> np.ndarray:
+def matrix_from_axis_angle(axis: npt.ArrayLike, angle: npt.ArrayLike) -> np.ndarray:
     """``Rotate(axis, angle)`` like ``glRotate`` but in radians: ``axis (..., 3)``, ``angle (...)``.
 
     Rodrigues: ``R = c I + s [u]x + (1 - c) u uᵀ`` with ``u = axis / |axis|``. Returns ``(..., 4, 4)``.
@@ -96,7 +97,7 @@ def rotation_vector_from_matrix(r: np.ndarray) -> np.ndarray:
     return w / (2.0 * np.sin(angle)) * angle
 
 
-def matrix_from_euler_xyz(angles: np.ndarray) -> np.ndarray:
+def matrix_from_euler_xyz(angles: npt.ArrayLike) -> np.ndarray:
     """``Rx(a) @ Ry(b) @ Rz(c)``: the seed's ``glRotate(x); glRotate(y); glRotate(z)``.
 
     ``angles (..., 3)`` radians -> ``(..., 4, 4)``.
@@ -134,7 +135,7 @@ def invert_rigid(a_T_b: np.ndarray) -> np.ndarray:
     return out
 
 
-def look_at(eye: np.ndarray, target: np.ndarray, up: np.ndarray = (0.0, 0.0, 1.0)) -> np.ndarray:
+def look_at(eye: npt.ArrayLike, target: npt.ArrayLike, up: npt.ArrayLike = (0.0, 0.0, 1.0)) -> np.ndarray:
     """``world_T_camera (4, 4)`` of an OpenCV camera (x right, y down, z forward) at ``eye`` looking
     at ``target``, with world ``up`` pointing up in the image. Metres."""
     eye = np.asarray(eye, dtype=float)
