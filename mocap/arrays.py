@@ -7,8 +7,9 @@ from collections.abc import Sequence
 from typing import Any
 
 import numpy as np
+import numpy.typing as npt
 
-__all__ = ["frozen_array"]
+__all__ = ["frozen_array", "vector3"]
 
 
 def frozen_array(a: Any, dtype: Any = float, *, shape: Sequence[int | str] | None = None,
@@ -27,3 +28,12 @@ def frozen_array(a: Any, dtype: Any = float, *, shape: Sequence[int | str] | Non
             raise ValueError(f"{what}: expected shape ({expected}), got {out.shape}")
     out.flags.writeable = False
     return out
+
+
+def vector3(a: npt.ArrayLike) -> tuple[float, float, float]:
+    """The three floats of a 3-vector ``a (3,)`` (an offset or a point a specification keeps as a tuple).
+
+    Raises ``ValueError`` unless ``a`` holds exactly three numbers.
+    """
+    x, y, z = (float(v) for v in np.asarray(a, dtype=float))
+    return x, y, z

@@ -112,8 +112,16 @@ def channel_layout(skeleton: Skeleton) -> ChannelLayout:
     cached = _LAYOUTS.get(skeleton)
     if cached is not None:
         return cached
-    rot_joint, rot_free, rot_order, rot_dofs, rot_axes, basis, sign = [], [], [], [], [], [], []
-    trans_dof, trans_joint, trans_axis = [], [], []
+    rot_joint: list[int] = []
+    rot_free: list[bool] = []
+    rot_order: list[int] = []
+    rot_dofs: list[list[int]] = []
+    rot_axes: list[np.ndarray] = []
+    basis: list[np.ndarray] = []
+    sign: list[float] = []
+    trans_dof: list[int] = []
+    trans_joint: list[int] = []
+    trans_axis: list[np.ndarray] = []
     joint_rot: list[tuple[int, ...]] = []
     d0 = 0
     for j, dofs in enumerate(skeleton.joint_dofs):

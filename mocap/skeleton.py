@@ -201,7 +201,7 @@ class Skeleton:
     @classmethod
     def from_parent_names(
         cls,
-        joints: Iterable[tuple[str, str | None, Sequence[float], np.ndarray | None, Sequence[Dof]]],
+        joints: Iterable[tuple[str, str | None, npt.ArrayLike, npt.ArrayLike | None, Sequence[Dof]]],
         *,
         name: str = "skeleton",
     ) -> Skeleton:

@@ -28,6 +28,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from mocap.arrays import vector3
 from mocap.errors import FormatError, SpecificationError
 from mocap.kinematics import rest_transforms
 from mocap.markers import MarkerSpec
@@ -118,9 +119,10 @@ def read_marker_set(path: str | Path) -> list[OpenSimMarker]:
         body_el = mk.find("body")
         if body_el is None:
             body_el = mk.find("socket_parent_frame")
-        if body_el is None or not (body_el.text or "").strip():
+        text = "" if body_el is None else (body_el.text or "").strip()
+        if not text:
             raise FormatError(path, where, "no <body> or <socket_parent_frame>")
-        body = body_el.text.strip().rstrip("/").split("/")[-1]
+        body = text.rstrip("/").split("/")[-1]
         loc = _floats(mk.findtext("location"), 3, where + ", <location>", path)
         fixed = (mk.findtext("fixed") or "false").strip().lower() == "true"
         out.append(OpenSimMarker(name, body, loc, fixed))
@@ -190,7 +192,8 @@ def opensim_body_transforms(path: str | Path) -> dict[str, np.ndarray]:
     path, root = _parse(path)
     defaults = {c.get("name"): float(c.findtext("default_value", "0")) for c in root.iter("Coordinate")}
     world: dict[str, np.ndarray] = {"ground": np.eye(4)}
-    joints = [j for js in root.iter("JointSet") if js.find("objects") is not None for j in js.find("objects")]
+    joints = [j for js in root.iter("JointSet") for objects in [js.find("objects")] if objects is not None
+              for j in objects]
     if not joints:
         raise FormatError(path, None, "no <JointSet> joints (only OpenSim 4 models are supported)")
     pending = list(joints)
@@ -275,7 +278,7 @@ def to_marker_specs(markers: list[OpenSimMarker], skeleton: Skeleton, *,
         j = skeleton.joint_index(joint)
         offset = T[j, :3, :3].T @ (x - T[j, :3, 3])
         w = 1.0 if weights is None else float(weights.get(mk.name, 1.0))
-        out.append(MarkerSpec(mk.name, joint, tuple(float(v) for v in offset), w))
+        out.append(MarkerSpec(mk.name, joint, vector3(offset), w))
     return out
 
 

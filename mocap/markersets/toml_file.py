@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mocap.arrays import vector3
 from mocap.errors import FormatError, SpecificationError
 from mocap.markers import MarkerSet, MarkerSpec
 from mocap.skeleton import Skeleton
@@ -96,7 +97,7 @@ def marker_set_from_dict(data: dict, skeleton: Skeleton, *, base: MarkerSet | No
         weight = entry.get("weight", 1.0 if prior is None else prior.weight)
         if isinstance(weight, bool) or not isinstance(weight, (int, float)) or not np.isfinite(weight) or weight < 0:
             raise FormatError(path, where, f"weight must be a number >= 0, got {weight!r}")
-        specs.append(MarkerSpec(str(name), str(joint), tuple(float(v) for v in offset), float(weight)))
+        specs.append(MarkerSpec(str(name), str(joint), vector3(offset), float(weight)))
     return MarkerSet(skeleton, tuple(specs))
 
 

@@ -13,6 +13,7 @@ import math
 from dataclasses import dataclass, field
 from importlib import resources
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -184,7 +185,7 @@ def rig_to_dict(skeleton: Skeleton, markers: MarkerSet | None = None, sites=(), 
     joints = []
     for j, jn in enumerate(skeleton.joint_names):
         p = int(skeleton.parents[j])
-        d = {"name": jn, "parent": None if p < 0 else skeleton.joint_names[p],
+        d: dict[str, Any] = {"name": jn, "parent": None if p < 0 else skeleton.joint_names[p],
              "offset": [float(v) for v in skeleton.offsets[j]], "dofs": []}
         R = skeleton.rest_rotations[j]
         if not np.allclose(R, np.eye(3), atol=1e-12):
@@ -193,11 +194,12 @@ def rig_to_dict(skeleton: Skeleton, markers: MarkerSet | None = None, sites=(), 
             lim = [None if math.isinf(dof.lower) else dof.lower, None if math.isinf(dof.upper) else dof.upper]
             d["dofs"].append({"name": dof.name, "type": dof.kind, "axis": list(dof.axis), "limits": lim})
         joints.append(d)
-    out = {"name": skeleton.name, "description": description, "units": "m", "up": "Z", "joints": joints,
-           "markers": [] if markers is None else [
-               {"name": m.name, "joint": m.joint, "offset": list(m.offset), "weight": m.weight}
-               for m in markers.markers],
-           "sites": [{"name": s.name, "joint": s.joint, "offset": list(s.offset)} for s in sites]}
+    out: dict[str, Any] = {
+        "name": skeleton.name, "description": description, "units": "m", "up": "Z", "joints": joints,
+        "markers": [] if markers is None else [
+            {"name": m.name, "joint": m.joint, "offset": list(m.offset), "weight": m.weight}
+            for m in markers.markers],
+        "sites": [{"name": s.name, "joint": s.joint, "offset": list(s.offset)} for s in sites]}
     if meta:
         out["meta"] = meta
     return out

@@ -8,7 +8,7 @@ fold far-off points back into the image) and inside the image after it.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -33,6 +33,8 @@ class Camera:
     tvec: np.ndarray
     width: int
     height: int
+    # normalized-coordinate half-width of the field of view (from the image corners, 5 % margin)
+    _bound: float = field(init=False, repr=False)
 
     def __post_init__(self) -> None:
         for field_name, shape in (("K", (3, 3)), ("distortion", (5,)), ("rvec", (3,)), ("tvec", (3,))):

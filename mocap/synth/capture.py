@@ -140,7 +140,8 @@ def synthesize(spec: CaptureSpec, *, rng: np.random.Generator | int) -> tuple[Tr
     # 6: dropouts
     dropout = draw_gaps(F, M, art.gap_fraction, streams["gaps"], median_frames=art.gap_frames_median,
                         long_share=art.long_gap_share,
-                        long_frames=tuple(int(round(s * ms.rate)) for s in art.long_gap_seconds),
+                        long_frames=(int(round(art.long_gap_seconds[0] * ms.rate)),
+                                     int(round(art.long_gap_seconds[1] * ms.rate))),
                         weights=occlusion_weights(mk.names), available=~occluded)
     measured[dropout] = np.nan
     noise = measured - true_pos  # NaN where missing

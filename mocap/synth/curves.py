@@ -9,6 +9,7 @@ from __future__ import annotations
 from collections.abc import Callable, Sequence
 
 import numpy as np
+import numpy.typing as npt
 
 __all__ = ["hermite", "keyframes", "minimum_jerk", "periodic", "smoothstep", "wander"]
 
@@ -43,7 +44,7 @@ def hermite(s: np.ndarray, p0, m0, p1, m1) -> np.ndarray:
     return h00 * p0 + h10 * m0 + h01 * p1 + h11 * m1
 
 
-def keyframes(times: Sequence[float], values: np.ndarray, t: np.ndarray) -> np.ndarray:
+def keyframes(times: npt.ArrayLike, values: npt.ArrayLike, t: npt.ArrayLike) -> np.ndarray:
     """Minimum-jerk interpolation through keys, holding the first and last values outside.
 
     Parameters

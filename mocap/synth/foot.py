@@ -12,6 +12,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap.errors import SpecificationError
 from mocap.kinematics import rest_transforms
@@ -24,7 +25,7 @@ _Z = np.array([0.0, 0.0, 1.0])
 _MINUS_Y = np.array([0.0, -1.0, 0.0])
 
 
-def rotation_from_yaw_pitch(yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+def rotation_from_yaw_pitch(yaw: npt.ArrayLike, pitch: npt.ArrayLike) -> np.ndarray:
     """``Rz(yaw) @ R(−Y, pitch)``, ``(...) -> (..., 3, 3)``: pitch > 0 lifts the +X end."""
     return matrix_from_axis_angle(_Z, yaw) @ matrix_from_axis_angle(_MINUS_Y, pitch)
 
@@ -69,7 +70,7 @@ class Foot:
         """+1 for the left foot (+Y), −1 for the right."""
         return 1.0 if self.side == "l" else -1.0
 
-    def rotation(self, yaw: np.ndarray, pitch: np.ndarray) -> np.ndarray:
+    def rotation(self, yaw: npt.ArrayLike, pitch: npt.ArrayLike) -> np.ndarray:
         """World orientation ``(..., 3, 3)`` of the ankle frame for a foot yaw and pitch (radians)."""
         return rotation_from_yaw_pitch(yaw, np.asarray(pitch) + self.pitch_flat) @ self.R0
 
@@ -77,7 +78,7 @@ class Foot:
         """Ankle position ``(..., 3)`` that puts ``pivot_local`` (ankle frame) at ``pivot_world``."""
         return pivot_world - np.einsum("...ab,b->...a", R, pivot_local)
 
-    def toe_rotation(self, R: np.ndarray, toe_angle: np.ndarray) -> np.ndarray:
+    def toe_rotation(self, R: np.ndarray, toe_angle: npt.ArrayLike) -> np.ndarray:
         return R @ self.toe_rest @ matrix_from_axis_angle(self.toe_axis, toe_angle)
 
     def lowest(self, ankle: np.ndarray, R: np.ndarray, toe_angle: np.ndarray) -> np.ndarray:

@@ -23,6 +23,7 @@ from __future__ import annotations
 from dataclasses import dataclass, replace
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap.synth.curves import hermite, wander
 from mocap.synth.foot import Foot
@@ -135,9 +136,9 @@ class _LegPlan:
         self.h = foot.flat_ankle_height()
         self.track_y = track_y
 
-    def _flat_ankle(self, X: np.ndarray) -> np.ndarray:
-        X = np.asarray(X, dtype=float)
-        return np.stack([X, np.full_like(X, self.track_y), np.full_like(X, self.h)], axis=-1)
+    def _flat_ankle(self, X: npt.ArrayLike) -> np.ndarray:
+        x = np.asarray(X, dtype=float)
+        return np.stack([x, np.full_like(x, self.track_y), np.full_like(x, self.h)], axis=-1)
 
     def heel_rocker(self, u: np.ndarray, X: np.ndarray):
         """Ankle, pitch, toe angle for heel-rocker progress ``u ∈ [0, 1]`` on the footprint at ``X``."""

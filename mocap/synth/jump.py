@@ -57,7 +57,7 @@ def _timeline(subject: Subject, feet, prints, rng: np.random.Generator, *, secon
               lean: float, z_to: float, z_td: float) -> list[tuple]:
     """The jumps' events: per jump ``(t0, t_down, t_off, t_land, t_abs, t_up, (v0, v_td), dip, land)``
     (times in s, take-off and touch-down speeds in m/s, the dip and landing crouches)."""
-    events = []
+    events: list[tuple] = []
     t = 0.6 * slow
     while True:
         h = rng.uniform(0.2, 0.3)

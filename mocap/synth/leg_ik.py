@@ -20,7 +20,7 @@ import numpy as np
 from scipy.ndimage import gaussian_filter1d, maximum_filter1d
 
 from mocap.kinematics import forward_kinematics, point_jacobian
-from mocap.skeleton import Skeleton
+from mocap.skeleton import Dof, Skeleton
 from mocap.synth.foot import Foot
 
 __all__ = [
@@ -73,7 +73,12 @@ def _legs_skeleton(skeleton: Skeleton, feet: tuple[Foot, ...]) -> tuple[Skeleton
     parents = {int(skeleton.parents[f.hip]) for f in feet}
     if len(parents) != 1:
         raise ValueError("the hips must share one parent joint")
-    names, par, offsets, rests, dofs, cols = [], [], [], [], [], []
+    names: list[str] = []
+    par: list[int] = []
+    offsets: list[np.ndarray] = []
+    rests: list[np.ndarray] = []
+    dofs: list[tuple[Dof, ...]] = []
+    cols: list[np.ndarray] = []
     for foot in feet:
         base = len(names)
         for k, j in enumerate((foot.hip, foot.knee, foot.ankle)):

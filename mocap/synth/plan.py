@@ -190,17 +190,6 @@ def keyed_hermite(sigma: np.ndarray, v0, m0, v1, m1, key_sigma: np.ndarray, key_
     return out
 
 
-class BridgeEnd(NamedTuple):
-    """One end of a bridged stretch: the instant (s) it starts or stops, the values and rates (per s) there."""
-
-    time: float
-    value: np.ndarray
-    rate: np.ndarray
-
-
-Ends = dict[tuple[int, int], tuple[BridgeEnd | None, BridgeEnd | None]]
-
-
 def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=None, bias=None, *,
            rest_at_keys: bool = False) -> np.ndarray:
     """Fill ``q[:, cols]`` over each run ``(a, b)`` with a C¹ curve in time between its ends.
@@ -220,10 +209,10 @@ def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=
         rel = np.asarray(keys[2], dtype=bool) if len(keys) > 2 else np.zeros(ks.size, dtype=bool)
     for run, (e0, e1) in ends.items():
         a, b = run
-        if e0 is None and e1 is None:
-            continue
         if e0 is None or e1 is None:
-            q[a:b, cols] = (e1 if e0 is None else e0).value
+            held = e1 if e0 is None else e0  # a missing end holds the other end's value
+            if held is not None:
+                q[a:b, cols] = held.value
             continue
         span = e1.time - e0.time
         sigma = (times[a:b] - e0.time) / span

@@ -55,7 +55,7 @@ def soft_tissue(skeleton: Skeleton, markers: MarkerSet, q: np.ndarray, world_T_j
     q : (F, D); world_T_joint : (F, J, 4, 4); markers_clean : (F, M, 3) rigid marker positions
     amplitude_m : see the module docstring (0 returns zeros but still draws, keeping the stream aligned)
     """
-    F, M, _ = markers_clean.shape
+    F, M = int(markers_clean.shape[0]), int(markers_clean.shape[1])
     f_n = rng.uniform(8.0, 16.0, M)
     zeta = rng.uniform(0.3, 0.5, M)
     direction = rng.normal(size=(M, 3))

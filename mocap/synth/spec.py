@@ -150,7 +150,7 @@ class ArtifactSpec:
     @classmethod
     def realistic(cls, **overrides: Any) -> ArtifactSpec:
         """A plausible studio mix: 0.7 mm noise, 2 % gaps, 2 swaps, 4 spikes, 3 mm soft tissue."""
-        base = {"noise_mm": 0.7, "gap_fraction": 0.02, "swaps": 2, "spikes": 4, "soft_tissue_mm": 3.0}
+        base: dict[str, Any] = {"noise_mm": 0.7, "gap_fraction": 0.02, "swaps": 2, "spikes": 4, "soft_tissue_mm": 3.0}
         base.update(overrides)
         return cls(**base)
 

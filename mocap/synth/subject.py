@@ -14,6 +14,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocap.arrays import vector3
 from mocap.errors import SpecificationError
 from mocap.kinematics import (
     attached_point_positions,
@@ -158,7 +159,7 @@ def _misplacements(offsets: np.ndarray, joints: np.ndarray, axes: np.ndarray, ra
     marker sits on a roughly cylindrical limb); markers on segments without an axis use the offset
     direction.
     """
-    M = offsets.shape[0]
+    M = int(offsets.shape[0])
     r = radius * np.sqrt(rng.uniform(0.0, 1.0, M))
     theta = rng.uniform(0.0, 2.0 * np.pi, M)
     out = np.zeros((M, 3))
@@ -208,7 +209,7 @@ def draw_subject(spec: SubjectSpec | None = None, *, rng: np.random.Generator, b
     # The offset of joint j is the segment of its parent; roots scale with the whole figure.
     f = np.where(sk.parents >= 0, seg[np.maximum(sk.parents, 0)], spec.height_scale)
     scaled = sk.with_offsets(sk.offsets * f[:, None])
-    sites = tuple(Site(s.name, s.joint, tuple(float(v) for v in np.asarray(s.offset) * seg[sk.joint_index(s.joint)]))
+    sites = tuple(Site(s.name, s.joint, vector3(np.asarray(s.offset) * seg[sk.joint_index(s.joint)]))
                   for s in base.sites)
     scaled = _stand_on_floor(scaled, sites)
     mset = base.markers

@@ -190,7 +190,8 @@ class Truth:
         if path.suffix.lower() != ".npz":
             raise FormatError(path, None, "a truth file must end in .npz")
         with atomic_path(path) as tmp, open(tmp, "wb") as fh:
-            np.savez_compressed(fh, **self.to_arrays())
+            # numpy's stub lets a ** mapping fill allow_pickle (bool); these keys are array names
+            np.savez_compressed(fh, **self.to_arrays())  # type: ignore[arg-type]
         return path
 
     @classmethod
