@@ -15,6 +15,7 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap.rotations import matrix_from_axis_angle
 from mocap.skeleton import Skeleton
@@ -134,8 +135,8 @@ def rest_pose(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:
     return T[:, :3, 3].copy(), T[:, :3, :3].copy()
 
 
-def attached_point_positions(world_T_joint: np.ndarray, point_joints: np.ndarray,
-                             point_offsets: np.ndarray) -> np.ndarray:
+def attached_point_positions(world_T_joint: np.ndarray, point_joints: npt.ArrayLike,
+                             point_offsets: npt.ArrayLike) -> np.ndarray:
     """World positions of points rigidly attached to joints (markers, end-effector sites).
 
     world_T_joint : (F, J, 4, 4); point_joints : (P,) int; point_offsets : (P, 3) metres in the joint

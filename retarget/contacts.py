@@ -39,6 +39,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mocap.arrays import vector3
 from mocap.errors import SpecificationError
 from mocap.kinematics import rest_pose
 from mocap.motion import Motion
@@ -179,7 +180,7 @@ def foot_points(skeleton: Skeleton, labels: dict, sites: Sequence = (), *,
         side = next((s for s, js in foot_joints.items() if j in js), None)
         if role is None or side is None or (side, role) in found:
             continue
-        found[(side, role)] = ContactPoint(site.name, j, tuple(float(v) for v in site.offset), side, role)
+        found[(side, role)] = ContactPoint(site.name, j, vector3(site.offset), side, role)
     if on_floor is None:
         on_floor = pose is None
     sole = _sole_height(skeleton, labels, pos, rot, found, foot_joints, on_floor)
@@ -209,7 +210,7 @@ def foot_points(skeleton: Skeleton, labels: dict, sites: Sequence = (), *,
             world = pos[point.joint] + rot[point.joint] @ np.asarray(point.offset)
             world[2] = sole
             offset = rot[point.joint].T @ (world - pos[point.joint])
-            out.append(ContactPoint(point.name, point.joint, tuple(float(v) for v in offset), side, role,
+            out.append(ContactPoint(point.name, point.joint, vector3(offset), side, role,
                                     point.source))
     return tuple(out)
 

@@ -32,8 +32,9 @@ import contextlib
 import ctypes
 import glob
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Literal
 
 import casadi as ca
 import numpy as np
@@ -327,7 +328,8 @@ def parameter_sd(information: np.ndarray, sigma: float) -> np.ndarray:
 
 
 # --- the joint problem ---------------------------------------------------------------------------
-_BLAS_SET_LOCAL = None
+# openblas_set_num_threads_local once found; False when this numpy's OpenBLAS lacks it
+_BLAS_SET_LOCAL: Callable[[int], int] | Literal[False] | None = None
 
 
 @contextlib.contextmanager

@@ -96,7 +96,8 @@ def fit_poses(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, weigh
     root = root_dofs(skeleton)
     yaw = _root_yaw_dof(skeleton)
     trans = [i for i in root if not skeleton.dof_is_rotation[i]]
-    best_q, best_c = None, None
+    best_q: np.ndarray | None = None
+    best_c: np.ndarray | None = None
     for heading in ((0.0, 0.5 * np.pi, np.pi, -0.5 * np.pi) if yaw is not None else (0.0,)):
         qq = q.copy()
         if yaw is not None:
@@ -109,11 +110,12 @@ def fit_poses(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, weigh
             for i in trans:
                 qq[k, i] += float(d @ skeleton.dof_axis[i])
         qq, c = _lm(skeleton, joints, offsets, w, y, qq, root, 15)
-        if best_q is None:
+        if best_q is None or best_c is None:
             best_q, best_c = qq, c
         else:
             better = c < best_c
             best_q[better], best_c[better] = qq[better], c[better]
+    assert best_q is not None  # the loop runs at least once
     q, c = _lm(skeleton, joints, offsets, w, y, best_q, np.arange(skeleton.n_dofs), iterations)
     q, _ = reseed_frames(skeleton, joints, offsets, w, y, q, c, iterations=iterations, retry_rms=retry_rms)
     return q
@@ -137,7 +139,7 @@ def reseed_frames(skeleton: Skeleton, joints: np.ndarray, offsets: np.ndarray, w
     limit = max(retry_rms, 2.0 * float(np.median(rms)))
     bad = np.flatnonzero(rms > limit)
     good = np.flatnonzero(rms <= limit)
-    improved = []
+    improved: list[int] = []
     if not (bad.size and good.size):
         return q, np.array(improved, dtype=int)
     q = q.copy()

@@ -72,7 +72,7 @@ class ReferencePosture:
     sigma: float = math.radians(3.0)
     frames: tuple[int, ...] | None = None
     description: str = ""
-    level: tuple[tuple[str, tuple[float, float, float]], ...] = ()
+    level: tuple[tuple[str, tuple[float, ...]], ...] = ()  # each direction checked to be 3 numbers
 
     def __post_init__(self) -> None:
         if not (self.sigma > 0 and math.isfinite(self.sigma)):

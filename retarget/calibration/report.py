@@ -47,7 +47,7 @@ def identifiability(model: CalibrationModel, pb: JointProblem, W: np.ndarray, q:
     prior_info = pb.prior_A.T @ pb.prior_A  # the priors' information (they are divided by their σ)
     sd_data = parameter_sd(info, sigma)
     sd_with_posture = sd_data
-    if ref_rows is not None:
+    if ref_rows is not None and pb.posture is not None:  # posture terms come with the reference rows
         # the same with what the stated posture says about that frame (σ²/σ_posture², in metres)
         info = shape_information(model, pb.y, W, q, theta,
                                  posture=posture_cost(sk, pb.posture, q)[2] * sigma ** 2)

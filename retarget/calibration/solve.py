@@ -33,6 +33,7 @@ Shapes: ``K`` frames used, ``D`` DOFs, ``S`` length parameters, ``M`` markers. M
 from __future__ import annotations
 
 import time
+from typing import Any
 
 import numpy as np
 
@@ -90,12 +91,12 @@ def _joint_problem(model: CalibrationModel, y: np.ndarray, w: np.ndarray, s_unif
     for sigma, pairs in ((opts.symmetry, model.symmetric_pairs), (opts.chain_prior, model.chain_pairs)):
         if sigma is None:
             continue
-        pairs = pairs()
-        A = np.zeros((len(pairs), P))
-        for r, (i, k) in enumerate(pairs):
+        index_pairs = pairs()
+        A = np.zeros((len(index_pairs), P))
+        for r, (i, k) in enumerate(index_pairs):
             A[r, i], A[r, k] = 1.0, -1.0
         rows_A.append(A / (sigma * s_uniform))
-        rows_b.append(np.zeros(len(pairs)))
+        rows_b.append(np.zeros(len(index_pairs)))
     o_nom = (offsets0 * s_uniform).ravel()
     lo, hi = opts.scale_bounds
     D = sk.n_dofs
@@ -145,18 +146,19 @@ def _rows(Y_all: np.ndarray, rate: float, opts: CalibrationOptions, frames: np.n
     """The rows of the joint problem: ``(Y (K, M, 3), source row of each, frames, reference frames,
     posture)``. A static trial is its median posture; otherwise the chosen frames (by the tracked poses
     where there are some) and every frame where the calibration posture is held. ``warnings`` grows."""
-    ref_frames = None
+    ref_frames: np.ndarray | None = None
     posture = opts.reference_posture  # None below if the trial offers no frames where it is held
     if median:
         with quiet_nan():
             Y = np.nanmedian(Y_all, axis=0)[None]
         rows_src = np.array([0])
     else:
-        if opts.frames is None:
+        if frames is None:  # not given by opts.frames
             frames = select_frames(Y_all, opts.n_frames, poses=tracked, skeleton=sk)
+        held: tuple[int, ...] | None = None
         if posture is not None:
-            ref_frames = posture.frames
-            if ref_frames is None:
+            held = posture.frames
+            if held is None:
                 start, stop = still_start(Y_all, rate)
                 if (stop - start) / rate < MIN_HOLD_SECONDS:
                     warnings.append(
@@ -166,12 +168,12 @@ def _rows(Y_all: np.ndarray, rate: float, opts: CalibrationOptions, frames: np.n
                         "subject holds it (--reference-frames) or --posture none")
                     posture = None
                 else:
-                    ref_frames = choose_reference_frames(Y_all, rate)
-            elif max(ref_frames) >= Y_all.shape[0]:
-                raise SpecificationError(f"reference posture frame {max(ref_frames)} is beyond the trial's "
+                    held = tuple(int(f) for f in choose_reference_frames(Y_all, rate))
+            elif max(held) >= Y_all.shape[0]:
+                raise SpecificationError(f"reference posture frame {max(held)} is beyond the trial's "
                                          f"{Y_all.shape[0]} frames")
-        if posture is not None:
-            ref_frames = np.asarray(sorted({int(f) for f in ref_frames}), dtype=int)
+        if posture is not None and held is not None:
+            ref_frames = np.asarray(sorted(set(held)), dtype=int)
             # every held frame is a row of its own: each adds its markers and the posture, so marker
             # noise averages out of the joint zeros the posture fixes (one median row pins them less)
             frames = np.union1d(frames, ref_frames).astype(int)
@@ -210,7 +212,7 @@ def _solve_with_reseeding(model: CalibrationModel, pb: JointProblem, q0: np.ndar
     marker_set = model.marker_set
     M = marker_set.n_markers
     solve = solve_joint_ipopt if opts.solver == "ipopt" else solve_joint
-    first = {"max_iter": min(15, opts.max_iter)} | ({} if opts.solver == "ipopt" else {"tol": 1e-4})
+    first: dict[str, Any] = {"max_iter": min(15, opts.max_iter)} | ({} if opts.solver == "ipopt" else {"tol": 1e-4})
     sol = solve(model, pb, q0, theta0, **first)
     for _round in range(2):
         sk_now = model.scaled_skeleton(sol.theta[:model.n_scales])

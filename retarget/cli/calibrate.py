@@ -86,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
     from mocap.atomic import atomic_write_text
     from mocap.errors import SpecificationError
     from mocap.io import load
+    from mocap.markers import Trajectories
     from mocap.markersets import placement_sigma
     from retarget.calibration import CalibrationOptions, calibrate, save_subject
     from retarget.calibration.posture import parse_frames, rig_reference_posture
@@ -96,6 +97,9 @@ def run(args: argparse.Namespace) -> int:
             print(f"calibrate: {msg}", file=sys.stderr, flush=True)
 
     traj = load(args.trial, **input_options(args.trial, args.up, args.units))
+    if not isinstance(traj, Trajectories):
+        raise SpecificationError(f"{Path(args.trial).name}: expected marker trajectories (.c3d or .trc), "
+                                 f"got a {type(traj).__name__}")
     say(f"{Path(args.trial).name}: {traj.n_frames} frames at {traj.rate:g} Hz, {traj.n_markers} markers "
         f"(converted from {traj.source_units}, {traj.source_up} up)")
     rig, markers = load_template(args.rig, args.markerset)

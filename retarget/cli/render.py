@@ -54,6 +54,7 @@ def _load_panels(args: argparse.Namespace):
     from mocap.errors import FormatError
     from mocap.io import load
     from mocap.markers import Trajectories
+    from mocap.motion import Motion
     from render.adapters import panel_from_motion, report_rms, resample_nearest
     from render.clip import Panel
 
@@ -74,14 +75,14 @@ def _load_panels(args: argparse.Namespace):
         rate, n = main.rate, main.n_frames
         markers = main.positions if capture is None else resample_nearest(capture.positions, capture.rate, rate, n)
         panels = [Panel(Path(args.motion).stem, markers=markers, rms=rms)]
-    elif hasattr(main, "world_transforms"):
+    elif isinstance(main, Motion):
         rate = main.rate
         panels = [panel_from_motion(main, title=Path(args.motion).stem, markers=capture, rms=rms)]
     else:
         raise FormatError(args.motion, None, "expected a motion (.bvh, .gltf, .glb) or a marker capture (.c3d, .trc)")
     if args.compare:
         other = load(args.compare)
-        if not hasattr(other, "world_transforms"):
+        if not isinstance(other, Motion):
             raise FormatError(args.compare, None, "--compare needs a motion file (.bvh)")
         world = other.world_transforms()
         if other.rate != rate:  # show it on the first motion's clock

@@ -93,7 +93,7 @@ def run(args: argparse.Namespace) -> int:
 
     from mocap.atomic import atomic_write_text
     from mocap.errors import SpecificationError
-    from mocap.rigs import rig_from_file
+    from mocap.rigs import Rig, rig_from_file
     from mocap.synth import (
         ArtifactSpec,
         CaptureSpec,
@@ -118,7 +118,7 @@ def run(args: argparse.Namespace) -> int:
         if given:
             raise SpecificationError(f"--subject replays a given subject; {', '.join(given)} would draw a new one "
                                      "(use one or the other)")
-        subject = rig_from_file(args.subject)
+        subject: Rig | SubjectSpec = rig_from_file(args.subject)
     else:
         subject = SubjectSpec(height_scale=1.0 if args.height_scale is None else args.height_scale,
                               segment_scale=args.subject_scale or 0.0,

@@ -41,7 +41,7 @@ def structure_key(marker_set: MarkerSet, *extra: str) -> str:
     sk = marker_set.skeleton
     desc = {
         "version": CODE_VERSION,
-        "casadi": ca.__version__,
+        "casadi": ca.CasadiMeta.version(),
         "cflags": list(CFLAGS),
         "parents": [int(p) for p in sk.parents],
         "rest": np.round(sk.rest_rotations, 15).tolist(),

@@ -89,14 +89,14 @@ def _rotation_angles(axes: np.ndarray, R: np.ndarray) -> np.ndarray:
     def err(th: np.ndarray) -> np.ndarray:
         return (_rotation_of(axes, th) - R).ravel()
 
-    best = None
+    best_x, best_cost = np.zeros(n), math.inf
     for start in (0.0, math.pi / 2, math.pi, -math.pi / 2):
         x0 = np.zeros(n)
         x0[0] = start
         sol = least_squares(err, x0, method="lm")
-        if best is None or sol.cost < best.cost:
-            best = sol
-    return np.asarray(best.x)
+        if start == 0.0 or sol.cost < best_cost:
+            best_x, best_cost = sol.x, sol.cost
+    return np.asarray(best_x)
 
 
 def root_dofs_from_transform(skeleton: Skeleton, world_T_root: np.ndarray, q: np.ndarray, *,

@@ -4,7 +4,9 @@ through ``Function.buffer()`` on numpy arrays bound once, and the bounded LM loo
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -33,6 +35,10 @@ def lm_functions(marker_set: MarkerSet, options: IKOptions, log) -> codegen.Comp
     return _FUNCTION_CACHE[cache_key]
 
 
+def _unbound() -> None:
+    raise RuntimeError("ik_step is not bound to this slot yet")
+
+
 class _Slot:
     """One point of the LM iteration: its pose ``q`` and what ``ik_step`` computed there."""
 
@@ -44,7 +50,7 @@ class _Slot:
         self.gradient_norm = np.zeros(1)
         self.decrement = np.zeros(1)
         self.step_norm = np.zeros(1)
-        self.step = None  # the bound evaluation of ik_step at self.q
+        self.step: Callable[[], object] = _unbound  # the bound evaluation of ik_step at self.q
 
 
 class LMKernel:
@@ -78,7 +84,7 @@ class LMKernel:
         self.c_cost = np.zeros(1)
         self.distances = np.zeros(M)
         step, cost = cf.functions["ik_step"], cf.functions["ik_cost"]
-        self._buffers = []  # keep the buffers (which hold raw pointers into the arrays) alive
+        self._buffers: list[Any] = []  # keep the buffers (which hold raw pointers into the arrays) alive
 
         def bind(fn, args, results):
             buf, ev = fn.buffer()

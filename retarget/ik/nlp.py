@@ -4,6 +4,8 @@ Levenberg–Marquardt solver of :mod:`retarget.ik`, kept as references and optio
 
 from __future__ import annotations
 
+from typing import Any
+
 import casadi as ca
 import numpy as np
 
@@ -33,7 +35,7 @@ class NLPKernel:
         nlp = {"x": q, "p": p, "f": obj["f"] * _NLP_OBJECTIVE_SCALE}
         if options.method == "ipopt":
             # IPOPT's own defaults, except silence and hard bounds (no relaxation of lbx/ubx)
-            opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+            opts: dict[str, Any] = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
                     "ipopt.bound_relax_factor": 0.0, "ipopt.max_iter": options.max_iterations * 10}
             opts.update(options.nlp_options)
             self.solver = ca.nlpsol("ik_ipopt", "ipopt", nlp, opts)
@@ -58,7 +60,7 @@ class NLPKernel:
         self._marker_offsets_T = np.asarray(marker_set.offsets, dtype=float).T
         self._cost = symbolic.ik_cost_function(marker_set)
         self._loss = float(symbolic.loss_code(options.loss))
-        self._lam_x = None
+        self._lam_x: np.ndarray | None = None  # the last multipliers, to warm-start the next frame
         self.q = np.zeros(sk.n_dofs)
         self.distances = np.zeros(marker_set.n_markers)
         self.targets = np.zeros((marker_set.n_markers, 3))

@@ -20,10 +20,11 @@ built by the same symbolic FK as the marker IK (:mod:`retarget.ik.symbolic`).
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import casadi as ca
 import numpy as np
+import numpy.typing as npt
 
 from mocap.skeleton import Skeleton
 from retarget.ik.symbolic import forward_kinematics_sx
@@ -70,7 +71,7 @@ class PointIK:
     w_smooth : weight of the change of the correction between frames
     """
 
-    def __init__(self, skeleton: Skeleton, point_joints: np.ndarray, point_offsets: np.ndarray, *,
+    def __init__(self, skeleton: Skeleton, point_joints: npt.ArrayLike, point_offsets: npt.ArrayLike, *,
                  w_ref: np.ndarray, w_smooth: float = 2.0, max_iter: int = 100, solver_options: dict | None = None):
         self.skeleton = skeleton
         pj = np.asarray(point_joints, int).reshape(-1)
@@ -98,7 +99,8 @@ class PointIK:
             + ca.sum1(ca.sum2(ca.reshape(w_target, 3, P).T * err ** 2))
         p = ca.vertcat(q_ref, delta_prev, targets, w_target)
         self._p_sizes = (D, n, 3 * P, 3 * P)
-        opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
+        opts: dict[str, Any] = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes",
+                                "ipopt.max_iter": max_iter,
                 "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "error_on_fail": False,
                 # a warm start close to the answer: start the barrier small and let it adapt
                 "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-4, "ipopt.warm_start_init_point": "yes"}

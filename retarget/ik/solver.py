@@ -106,7 +106,7 @@ class MarkerIK:
             raise SpecificationError(f"a marker set needs at least 3 markers for IK, got {marker_set.n_markers}")
         t0 = time.perf_counter()
         if self.options.method == "lm":
-            self._kernel = LMKernel(marker_set, self.options, log)
+            self._kernel: LMKernel | NLPKernel = LMKernel(marker_set, self.options, log)
             cf = self._kernel.compiled
             self.solver_info = {"method": "lm", "compiled": cf.compiled,
                                 "library": None if cf.library is None else str(cf.library),
@@ -166,6 +166,7 @@ class MarkerIK:
             return FrameSolution(q.copy(), np.full(ms.n_markers, np.nan), 0, STATUS_NAMES[TOO_FEW_MARKERS])
         if q_start is None:
             q_start = self.initial_pose(tg, w)
+            assert q_start is not None  # min_markers >= 3 usable markers: a rigid fit exists
         k = self._kernel
         k.q[:] = np.clip(q_start, self.skeleton.lower, self.skeleton.upper)
         k.q_prev[:] = k.q if q_prev is None else q_prev

@@ -155,10 +155,12 @@ class SpanErrors(abc.ABC):
 
     def frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, ctx=None,
                      edge: np.ndarray | None = None) -> np.ndarray:
+        if ctx is not None and edge is None:
+            raise ValueError("frame_errors: the span tangents ctx need the edge index of each frame")
         out = np.empty(k.size)
         for s in range(0, k.size, self.batch):
             sl = slice(s, s + self.batch)
-            tg = None if ctx is None else (ctx[0].take(edge[sl]), ctx[1].take(edge[sl]))
+            tg = None if ctx is None or edge is None else (ctx[0].take(edge[sl]), ctx[1].take(edge[sl]))
             out[sl] = self._frame_errors(i[sl], j[sl], k[sl], tg)
         return out
 
@@ -220,6 +222,8 @@ class _ChannelSpans:
         """Cubic tangents of spans ``i → j``, fitted exactly as :meth:`Keyframes.from_motion` fits them."""
         if self.interpolation != "cubic":
             return None
+        if self.rates is None:
+            raise ValueError("cubic spans need the channels' rates (span_rates)")
         return fit_span_tangents(self.ch, self.rates, i, j, self.rate)
 
     def __call__(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, tangents=None) -> Channels:
@@ -293,7 +297,7 @@ class JointSpanErrors(SpanErrors):
         ch = self.spans(i, j, k, tangents)
         err = np.zeros(k.size)
         quat = self._quat(ch)
-        if quat is not None:
+        if quat is not None and self.true_quat is not None:  # both None without rotations
             d = np.abs(np.sum(quat * self.true_quat[k], axis=-1)) / np.linalg.norm(quat, axis=-1)
             err = np.maximum(err, 2.0 * np.arccos(np.clip(d, 0.0, 1.0)) / self.angle_budget)
         if self.trans.size:

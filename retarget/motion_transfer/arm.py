@@ -139,7 +139,8 @@ def track_end_effector(motion: Motion, target: Skeleton, sites: tuple, mapping: 
 def _first_pose(target: Skeleton, ik: PointIK, goal: np.ndarray) -> np.ndarray:
     """The best of a few starts with the elbow-like joints bent (a straight arm is singular)."""
     inf = np.full(1, np.inf)
-    best, best_err = None, np.inf
+    best: np.ndarray | None = None
+    best_err = np.inf
     rot = np.flatnonzero(target.dof_is_rotation)
     for bend in (0.6, -0.6, 1.2, -1.2):
         q0 = np.clip(np.where(np.isin(np.arange(target.n_dofs), rot[1:]), bend, 0.0), target.lower, target.upper)
@@ -147,4 +148,5 @@ def _first_pose(target: Skeleton, ik: PointIK, goal: np.ndarray) -> np.ndarray:
         err = float(np.linalg.norm(ik.positions(r.q)[0] - goal))
         if err < best_err - 1e-9:
             best, best_err = r.q, err
+    assert best is not None, "no start of the arm IK reached a finite error"
     return best

@@ -77,7 +77,7 @@ def point_positions(world_T: np.ndarray, points: Sequence[ContactPoint]) -> np.n
                                     np.array([p.offset for p in points], float).reshape(-1, 3))
 
 
-def feet_stand_flat(skeleton: Skeleton, labels: dict, sites: tuple) -> bool:
+def feet_stand_flat(skeleton: Skeleton, labels: dict, sites: Sequence) -> bool:
     """Whether the rest pose's feet can be trusted to stand flat: it stands, and on sole sites or on
     the floor (its lowest foot joint a little above z = 0, as in the built-in rigs)."""
     pos, _ = rest_pose(skeleton)

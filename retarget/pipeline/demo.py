@@ -21,6 +21,7 @@ from mocap.errors import SpecificationError
 from mocap.io import load, save
 from mocap.io.gltf import save_gltf
 from mocap.kinematics import joint_positions
+from mocap.motion import Motion
 from mocap.reparametrize import q_for_skeleton
 from mocap.rigs import Rig, load_rig, rig_to_dict
 from mocap.rotations import wrap_angle
@@ -123,6 +124,7 @@ def _calibration_figures(subject: Rig, fitted: Rig, calib_report: dict) -> dict:
 def _fit_figures(fit, fitted: Rig, truth, written_bvh: Path) -> tuple[dict, np.ndarray]:
     """The fit against the truth, and the joint-angle errors ``(F, D − 6)`` degrees (for the plot)."""
     written = load(written_bvh, units="cm")
+    assert isinstance(written, Motion)  # a .bvh loads as a Motion
     q_written = q_for_skeleton(written, fitted.skeleton)
     # BVH stores degrees with 6 decimals: allow that rounding when checking the limits
     violations = fitted.skeleton.limit_violations(q_written, tol=1e-6)

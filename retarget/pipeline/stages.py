@@ -74,13 +74,20 @@ def calibrate_subject(trial: str | Path | Trajectories, out_json: str | Path, *,
                       markerset: str | None = None, report_json: str | Path | None = None,
                       log: Log | None = None) -> dict:
     """Calibrate a subject on ``trial`` and write it to ``out_json``; returns the calibration report."""
-    traj = load(trial) if not isinstance(trial, Trajectories) else trial
+    if isinstance(trial, Trajectories):
+        traj = trial
+    else:
+        loaded = load(trial)
+        if not isinstance(loaded, Trajectories):
+            raise SpecificationError(f"{Path(trial).name}: expected a marker capture (.c3d/.trc)")
+        traj = loaded
     template = capture_rig(None, rig, markerset)
     prior = placement_sigma(markerset) if markerset else None
-    extra = {} if prior is None else {"offset_prior": prior}
     posture = rig_reference_posture(template.meta, source=rig)
     result = calibrate(traj, template.markers,
-                       options=CalibrationOptions(progress=log, reference_posture=posture, **extra))
+                       options=CalibrationOptions(
+                           progress=log, reference_posture=posture,
+                           offset_prior=CalibrationOptions.offset_prior if prior is None else prior))
     save_subject(result, out_json, sites=template.sites, template_meta=template.meta)
     if report_json:
         write_json(report_json, result.report)
@@ -145,7 +152,13 @@ def render_preview(out_mp4: str | Path, *, source: Motion | None = None, markers
                             parents=target.skeleton.parents))
     if not panels:
         raise SpecificationError("nothing to render")
-    rate = (source or target).rate if (source or target) is not None else markers.rate
+    if source is not None:
+        rate = source.rate
+    elif target is not None:
+        rate = target.rate
+    else:
+        assert markers is not None  # else there is no panel, refused above
+        rate = markers.rate
     clip = ClipRenderer(panels, ClipSpec(width=w, height=h, fps=fps, clip_name=clip_name), rate=rate)
     n = render_video(clip, out_mp4, progress=progress)
     written = {"video": Path(out_mp4).name, "video_frames": n}
