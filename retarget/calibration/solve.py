@@ -173,7 +173,7 @@ def _rows(Y_all: np.ndarray, rate: float, opts: CalibrationOptions, frames: np.n
                 raise SpecificationError(f"reference posture frame {max(held)} is beyond the trial's "
                                          f"{Y_all.shape[0]} frames")
         if posture is not None and held is not None:
-            ref_frames = np.asarray(sorted(set(held)), dtype=int)
+            ref_frames = np.asarray(sorted({int(f) for f in held}), dtype=int)
             # every held frame is a row of its own: each adds its markers and the posture, so marker
             # noise averages out of the joint zeros the posture fixes (one median row pins them less)
             frames = np.union1d(frames, ref_frames).astype(int)
