@@ -33,7 +33,9 @@ def frozen_array(a: Any, dtype: Any = float, *, shape: Sequence[int | str] | Non
 def vector3(a: npt.ArrayLike) -> tuple[float, float, float]:
     """The three floats of a 3-vector ``a (3,)`` (an offset or a point a specification keeps as a tuple).
 
-    Raises ``ValueError`` unless ``a`` holds exactly three numbers.
+    Raises ``ValueError`` unless ``a`` has shape ``(3,)``.
     """
-    x, y, z = (float(v) for v in np.asarray(a, dtype=float))
-    return x, y, z
+    v = np.asarray(a, dtype=float)
+    if v.shape != (3,):
+        raise ValueError(f"vector3: expected shape (3,), got {v.shape}")
+    return float(v[0]), float(v[1]), float(v[2])

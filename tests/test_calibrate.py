@@ -412,3 +412,20 @@ def test_range_of_motion_calibration_recovers_lengths_and_offsets_and_the_walk_f
     assert jc <= 0.005
     assert ang <= 3.0  # most of it constant offsets of DOFs whose zero the markers cannot pin (see the report)
     assert varying <= errors["true subject"][1] + 0.5
+
+
+def test_cli_refuses_a_motion_file_as_the_trial(tmp_path, capsys):
+    """A .bvh loads as a Motion, not markers: exit 2 with a message, no traceback, nothing written."""
+    from mocap.io import save
+    from mocap.motion import Motion
+    from retarget.cli import main
+
+    sk = load_rig("human").skeleton
+    bvh = tmp_path / "walk.bvh"
+    save(Motion(sk, sk.zero_pose(5), 60.0), bvh)
+    out = tmp_path / "subject.json"
+    assert main(["calibrate", str(bvh), "-o", str(out), "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "walk.bvh: expected marker trajectories" in err and "Motion" in err
+    assert "Traceback" not in err
+    assert not out.exists()
