@@ -188,7 +188,7 @@ def _floor_scores(p: np.ndarray, rate: float | None) -> dict[str, float]:
     enough = valid.sum(axis=1) >= 3
     q = p[enough]
     if q.shape[0] < 10:
-        return {u: 0.5 for u in UP_AXES}
+        return dict.fromkeys(UP_AXES, 0.5)
     with _quiet():
         travel = float(np.nanmax(np.ptp(np.nanmedian(q, axis=1), axis=0)))  # how far the figure moves
     for u in UP_AXES:
@@ -231,7 +231,7 @@ def _guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), 
     p = np.where(np.isfinite(p).all(axis=-1, keepdims=True), p, np.nan)
     evidence: list[str] = []
     classes = [landmark_class(n) for n in names] if len(names) == p.shape[1] else [None] * p.shape[1]
-    scores = {u: 0.0 for u in UP_AXES}
+    scores = dict.fromkeys(UP_AXES, 0.0)
     order = _landmark_order(p, classes)
     named = False
     if order is not None:

@@ -67,7 +67,7 @@ PATCHES, PATCH_COLOURS = _patches()
 
 
 @pytest.fixture(scope="module")
-def previews(tmp_path_factory, gl_ctx):  # noqa: F811
+def previews(tmp_path_factory, gl_ctx):
     """The demo walk rendered by the project at 640x360 into H.264 MP4, VP9 WebM and (fallback) mp4v,
     and the RGB of its first frame."""
     from render.clip import ClipRenderer, ClipSpec, Panel, render_video

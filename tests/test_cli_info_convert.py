@@ -8,7 +8,6 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocap.errors import FormatWarning
 from mocap.io import load
 from retarget.cli import convert, info, main
 

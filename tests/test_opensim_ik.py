@@ -266,7 +266,7 @@ def test_coordinate_tasks_from_a_file(gait, tmp_path):
     # the toe's markers hidden: only the task decides mtp_angle_r
     names = [n for n in gait.marker_names if "Toe" not in n]
     cols = [gait.marker_names.index(n) for n in names]
-    setup = IKSetup(model_file=None, marker_file=None, marker_weights={n: 1.0 for n in names},
+    setup = IKSetup(model_file=None, marker_file=None, marker_weights=dict.fromkeys(names, 1.0),
                     coordinate_tasks=(CoordinateTask("mtp_angle_r", 10.0, "from_file"),),
                     coordinate_file=tmp_path / "c.mot")
     ik = OpenSimIK(gait, setup.marker_weights, setup.coordinate_tasks, options=SolverOptions(compile=False))

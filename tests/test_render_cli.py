@@ -42,7 +42,7 @@ def fit_report(path: Path, n: int, *, key: str = "top") -> Path:
 
 
 @pytest.mark.gl
-def test_report_overlay_draws_the_strip_chart(bvh, tmp_path, gl):  # noqa: F811
+def test_report_overlay_draws_the_strip_chart(bvh, tmp_path, gl):
     plain, overlay = tmp_path / "plain.png", tmp_path / "overlay.png"
     assert main(["render", str(bvh), "-o", str(plain), *SIZE, "--frame", "10", "--quiet"]) == 0
     report = fit_report(tmp_path / "fit.json", N)
@@ -56,7 +56,7 @@ def test_report_overlay_draws_the_strip_chart(bvh, tmp_path, gl):  # noqa: F811
 
 
 @pytest.mark.gl
-def test_calibration_report_key_is_read(bvh, tmp_path, gl):  # noqa: F811
+def test_calibration_report_key_is_read(bvh, tmp_path, gl):
     report = fit_report(tmp_path / "cal.json", N, key="nested")
     assert main(["render", str(bvh), "--report", str(report), "-o", str(tmp_path / "x.png"), *SIZE,
                  "--quiet"]) == 0
@@ -81,7 +81,7 @@ def test_report_without_values_names_the_keys(bvh, tmp_path, capsys):
 @pytest.mark.gl
 @pytest.mark.parametrize("name,first_last,frames", [("part.mp4", "5:14", 10), ("tail.webm", "12:", 8),
                                                     ("head.mp4", ":3", 4)])
-def test_frame_range_and_formats(bvh, tmp_path, gl, name, first_last, frames):  # noqa: F811
+def test_frame_range_and_formats(bvh, tmp_path, gl, name, first_last, frames):
     out = tmp_path / name
     assert main(["render", str(bvh), "-o", str(out), *SIZE, "--frames", first_last, "--quiet"]) == 0
     info = read_video_info(out)
@@ -91,7 +91,7 @@ def test_frame_range_and_formats(bvh, tmp_path, gl, name, first_last, frames):  
 
 
 @pytest.mark.gl
-def test_codec_option(bvh, tmp_path, gl, capsys):  # noqa: F811
+def test_codec_option(bvh, tmp_path, gl, capsys):
     out = tmp_path / "old.mp4"
     with pytest.warns(VideoFormatWarning, match="plays in VLC and ffmpeg but in no browser"):
         assert main(["render", str(bvh), "-o", str(out), *SIZE, "--codec", "mp4v", "--quiet"]) == 0
@@ -114,7 +114,7 @@ def test_range_past_the_end_and_misplaced_options(bvh, tmp_path, capsys):
 
 
 @pytest.mark.gl
-def test_up_and_units_of_the_input(bvh, tmp_path, gl):  # noqa: F811
+def test_up_and_units_of_the_input(bvh, tmp_path, gl):
     """A TRC written Z up and in metres renders the same frame when told so as the same capture in
     the TRC convention (Y up, mm) read with the defaults."""
     from mocap.io import load

@@ -37,18 +37,18 @@ def centroid(mask: np.ndarray) -> np.ndarray:
 
 
 @pytest.fixture(scope="module")
-def small_renderer(gl_ctx):  # noqa: F811
+def small_renderer(gl_ctx):
     with Renderer(320, 240, background=BLACK, ctx=gl_ctx) as r:
         yield r
 
 
 @pytest.fixture
-def small(gl, small_renderer):  # noqa: F811
+def small(gl, small_renderer):
     """A 320x240 renderer shared by the module; ``gl`` checks ctx.error around each test."""
     return small_renderer
 
 
-def test_sphere_centroid_matches_cv2_project_points(gl):  # noqa: F811
+def test_sphere_centroid_matches_cv2_project_points(gl):
     import cv2
 
     k = Intrinsics(640, 480, fx=820.0, fy=760.0, cx=301.3, cy=255.7)
@@ -93,7 +93,7 @@ def test_car_wheels_are_one_draw_call_of_four_instances(small):
     assert stats.draw_calls == 4 + 4 + 2 + 1  # + the ground: two quads and the grid lines
 
 
-def test_still_matches_reference_image(gl):  # noqa: F811
+def test_still_matches_reference_image(gl):
     """The car, a skeleton and markers with shadows on the ground grid, against tests/data."""
     ref = DATA / "render_reference.png"
     image = reference_image(gl)
@@ -150,7 +150,7 @@ def test_shadows_darken_the_ground_under_an_object(small):
     assert abs(dark[v, u].sum() - lit[v, u].sum()) <= 3
 
 
-def test_panels_and_clip_renderer(gl):  # noqa: F811
+def test_panels_and_clip_renderer(gl):
     d = demo_walk(20, 30.0)
     panels = [Panel("source", d.world_T_joint, d.parents, d.markers, d.model_markers, trail_joints=(8,)),
               Panel("target", d.world_T_joint, d.parents)]
@@ -183,7 +183,7 @@ def test_robot_arm_scene_renders(small):
     assert arm.view.bones.n_instances == 3 and arm.n_frames == 5
 
 
-def test_msaa_smooths_edges(gl):  # noqa: F811
+def test_msaa_smooths_edges(gl):
     camera = PinholeCamera.looking_at(Intrinsics.from_fov(160, 120), [0, -4, 1], [0, 0, 1])
     scene = unlit_sphere([0, 0, 1], 0.6)
     images = []
@@ -209,7 +209,7 @@ def test_renderer_errors(small):
     assert stats.draw_calls == 2 * (1 + 2)  # axes, ground quad, grid lines (no shadow pass: nothing to cast)
 
 
-def test_missing_egl_is_a_clear_error(monkeypatch, gl):  # noqa: F811
+def test_missing_egl_is_a_clear_error(monkeypatch, gl):
     import moderngl
 
     def fail(**kw):

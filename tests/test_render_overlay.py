@@ -98,7 +98,7 @@ def test_report_rms_reads_fit_and_calibration_reports():
 
 
 @pytest.mark.gl
-def test_frame_range_and_rms_checks(gl):  # noqa: F811
+def test_frame_range_and_rms_checks(gl):
     from render.clip import ClipRenderer, ClipSpec, Panel
     from render.examples import demo_walk
 

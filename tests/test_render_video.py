@@ -110,7 +110,7 @@ def write_bvh(path: Path, frames: int = 20) -> Path:
 
 
 @pytest.mark.gl
-def test_retarget_render_command(tmp_path: Path, gl):  # noqa: F811
+def test_retarget_render_command(tmp_path: Path, gl):
     from retarget.cli import main
 
     bvh = write_bvh(tmp_path / "walk.bvh")
@@ -157,7 +157,7 @@ def test_retarget_render_command_errors(tmp_path: Path, capsys):
 
 
 @pytest.mark.gl
-def test_examples_write_their_videos(tmp_path: Path, gl):  # noqa: F811
+def test_examples_write_their_videos(tmp_path: Path, gl):
     """The seed's example scenes (``python -m render OUT``) run, at a tiny size."""
     from render.demo import main
 

@@ -27,7 +27,7 @@ from mocap.atomic import atomic_write_bytes
 from mocap.errors import FormatError, SpecificationError
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
 
-__all__ = ["MAX_ABS_VALUE", "CoordinateTable", "read", "parse", "write", "to_text", "is_translation_name"]
+__all__ = ["MAX_ABS_VALUE", "CoordinateTable", "is_translation_name", "parse", "read", "to_text", "write"]
 
 #: Largest magnitude of a time (s) or value (rad, m, or the file's unit) read: larger is corruption.
 MAX_ABS_VALUE = 1e9

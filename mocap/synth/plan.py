@@ -190,17 +190,6 @@ def keyed_hermite(sigma: np.ndarray, v0, m0, v1, m1, key_sigma: np.ndarray, key_
     return out
 
 
-class BridgeEnd(NamedTuple):
-    """One end of a bridged stretch: the instant (s) it starts or stops, the values and rates (per s) there."""
-
-    time: float
-    value: np.ndarray
-    rate: np.ndarray
-
-
-Ends = dict[tuple[int, int], tuple[BridgeEnd | None, BridgeEnd | None]]
-
-
 def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=None, bias=None, *,
            rest_at_keys: bool = False) -> np.ndarray:
     """Fill ``q[:, cols]`` over each run ``(a, b)`` with a C¹ curve in time between its ends.
@@ -208,8 +197,9 @@ def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=
     ``ends[(a, b)]`` gives the state where the stretch begins and where it ends (the solved pose at the
     exact toe-off and heel-strike instants, with its joint velocities), so the joint curves are C¹
     with the solved frames whatever the sampling. ``keys = (σ (K,), values (K, len(cols))[, relative (K,)])``
-    are interior key poses (:func:`keyed_hermite`), a relative key being an offset from the start pose; ``bias(sigma (n,), run) -> (n, len(cols))`` is added
-    (it must vanish with zero slope at σ = 0 and 1). A missing end holds the other end's value.
+    are interior key poses (:func:`keyed_hermite`), a relative key being an offset from the start pose;
+    ``bias(sigma (n,), run) -> (n, len(cols))`` is added (it must vanish with zero slope at σ = 0 and 1).
+    A missing end holds the other end's value.
     """
     q = q.copy()
     if keys is None:
@@ -219,10 +209,10 @@ def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=
         rel = np.asarray(keys[2], dtype=bool) if len(keys) > 2 else np.zeros(ks.size, dtype=bool)
     for run, (e0, e1) in ends.items():
         a, b = run
-        if e0 is None and e1 is None:
-            continue
         if e0 is None or e1 is None:
-            q[a:b, cols] = (e1 if e0 is None else e0).value
+            held = e1 if e0 is None else e0  # a missing end holds the other end's value
+            if held is not None:
+                q[a:b, cols] = held.value
             continue
         span = e1.time - e0.time
         sigma = (times[a:b] - e0.time) / span
@@ -234,7 +224,8 @@ def bridge(q: np.ndarray, times: np.ndarray, cols: np.ndarray, ends: Ends, keys=
     return q
 
 
-def _lowest_points(subject: Subject, q: np.ndarray, feet: tuple[Foot, ...], world_T_pelvis: np.ndarray) -> list[np.ndarray]:
+def _lowest_points(subject: Subject, q: np.ndarray, feet: tuple[Foot, ...],
+                   world_T_pelvis: np.ndarray) -> list[np.ndarray]:
     """Per foot, ``(F,)`` the lowest world z of its sites and markers."""
     T = ankle_transforms(subject.skeleton, q, feet, world_T_pelvis)
     return [foot.lowest(T[:, i, :3, 3], T[:, i, :3, :3], q[:, foot.toe_dof]) for i, foot in enumerate(feet)]
@@ -368,7 +359,8 @@ def realize(subject: Subject, feet: tuple[Foot, ...], plan: Plan, times: np.ndar
                         trial = rebuild(trial, i)
                         for run in fold[i]:
                             fold[i][run][k] -= delta
-                    gains.append([(lo2 - lo) / delta for lo2, lo in zip(_lowest_points(subject, trial, feet, pelvis), lows)])
+                    moved = _lowest_points(subject, trial, feet, pelvis)
+                    gains.append([(lo2 - lo) / delta for lo2, lo in zip(moved, lows)])
                 changed = False
                 for i, e in enumerate(ends):
                     for run, ab in e.items():

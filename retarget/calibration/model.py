@@ -32,8 +32,9 @@ import contextlib
 import ctypes
 import glob
 import os
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from typing import Literal
 
 import casadi as ca
 import numpy as np
@@ -288,8 +289,8 @@ def shape_information(model: CalibrationModel, y: np.ndarray, w: np.ndarray, q: 
     ``y (K, M, 3)``, ``w (K, M)`` as in :class:`JointProblem`; residuals in metres (no σ), so
     ``σ² · inv(information)`` is the covariance of θ for marker noise σ. ``eps`` regularises DOFs no
     marker sees (they do not couple to θ). ``posture (K, D, D)``, the posture prior's Hessian in the
-    same units (times σ²), adds what a stated reference posture tells about the poses (it pins the poses' gauge freedoms,
-    and with them the offsets that only those freedoms left open).
+    same units (times σ²), adds what a stated reference posture tells about the poses (it pins the
+    poses' gauge freedoms, and with them the offsets that only those freedoms left open).
     """
     S, M = model.n_scales, model.marker_set.n_markers
     D = model.skeleton.n_dofs
@@ -327,7 +328,8 @@ def parameter_sd(information: np.ndarray, sigma: float) -> np.ndarray:
 
 
 # --- the joint problem ---------------------------------------------------------------------------
-_BLAS_SET_LOCAL = None
+# openblas_set_num_threads_local once found; False when this numpy's OpenBLAS lacks it
+_BLAS_SET_LOCAL: Callable[[int], int] | Literal[False] | None = None
 
 
 @contextlib.contextmanager

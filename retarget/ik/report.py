@@ -87,7 +87,8 @@ def build_report(result) -> dict:
         "limit_violations": int(violations),
         "frames_at_bound": {sk.dof_names[i]: int(at_bound[i]) for i in np.flatnonzero(at_bound)},
         "seconds": round(float(result.seconds), 4),
-        "frames_per_second": round(float(result.frames_per_second), 1) if math.isfinite(result.frames_per_second) else None,
+        "frames_per_second": (round(float(result.frames_per_second), 1)
+                              if math.isfinite(result.frames_per_second) else None),
         "summary": {
             "marker_rms_mm_mean": _scalar_mm(float(finite_rms.mean())) if finite_rms.size else None,
             "marker_rms_mm_max": _scalar_mm(float(np.nanmax(rms))) if finite_rms.size else None,

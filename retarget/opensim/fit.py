@@ -81,7 +81,7 @@ def fit_opensim(trial: str | Path | Trajectories | None = None, *, model: str | 
     data = marker_data_from_trajectories(trial) if isinstance(trial, Trajectories) else read_marker_data(trial)
     positions, times = data.positions, data.times
     keep = select_times(times, time_range or (s.time_range if s is not None else None))
-    weights = dict(s.marker_weights) if s is not None else {n: 1.0 for n in data.names}
+    weights = dict(s.marker_weights) if s is not None else dict.fromkeys(data.names, 1.0)
     tasks = s.coordinate_tasks if s is not None else ()
     ik = OpenSimIK(m, weights, tasks, options=options, frames=len(keep), log=log)
     values = None
