@@ -158,7 +158,7 @@ class Pool:
     def run(self, tasks: list, timeout: float, report) -> None:
         pending = list(reversed(tasks))
         while pending or any(s[2] is not None for s in self.slots):
-            for k, s in enumerate(self.slots):
+            for k, s in enumerate(self.slots):  # noqa: B007 - k names the slot below
                 if s[2] is None and pending:
                     s[2] = pending.pop()
                     s[3] = time.monotonic() + timeout
@@ -274,7 +274,7 @@ def main(argv: list[str] | None = None) -> int:
             print(f"  {fmt} {outcome} x{n}: {detail}")
     if args.save and saved:
         args.save.mkdir(parents=True, exist_ok=True)
-        for fmt, index, kind, name, outcome, detail in saved[:200]:
+        for fmt, index, _kind, _name, outcome, _detail in saved[:200]:
             _, _, data = draw(seed_files, fmt, index, args.seed)
             (args.save / f"{fmt}_{index}_{outcome}.{fmt}").write_bytes(data)
     summary = {

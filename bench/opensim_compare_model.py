@@ -312,7 +312,8 @@ def compare(trial: Trial, model_path: Path, work: Path, tight: float | None = No
         "coordinate_rms_difference": {
             "worst": model.coordinate_names[worst], "worst_value": float(diff_rms[worst]),
             "worst_unit": ("deg" if rotational[worst] else
-                           "mrad" if model.coordinates[worst].motion_type == "coupled" else "mm"), "mean": float(np.mean(diff_rms)),
+                           "mrad" if model.coordinates[worst].motion_type == "coupled" else "mm"),
+            "mean": float(np.mean(diff_rms)),
             "above_0.5": [model.coordinate_names[j] for j in np.flatnonzero(diff_rms > 0.5)],
             "per_coordinate": {c: float(v) for c, v in zip(model.coordinate_names, diff_rms)}},
     }

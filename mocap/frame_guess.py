@@ -36,6 +36,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from mocap.units import UP_AXES, zup_from_up
 
@@ -230,7 +231,8 @@ def _guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), 
         return FrameGuess("Z", None, math.nan, math.nan, 0.0, 0.0, ("no marker samples to judge",))
     p = np.where(np.isfinite(p).all(axis=-1, keepdims=True), p, np.nan)
     evidence: list[str] = []
-    classes = [landmark_class(n) for n in names] if len(names) == p.shape[1] else [None] * p.shape[1]
+    classes: list[str | None] = ([landmark_class(n) for n in names] if len(names) == p.shape[1]
+                                 else [None] * p.shape[1])
     scores = dict.fromkeys(UP_AXES, 0.0)
     order = _landmark_order(p, classes)
     named = False
@@ -281,7 +283,7 @@ def _guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), 
 
 
 # --- skeletons ---------------------------------------------------------------------------------------
-def _guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[str], parents: Sequence[int],
+def _guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[str], parents: npt.ArrayLike,
                          *, declared_metres_per_unit: float | None = None) -> FrameGuess:
     """Guess the up axis and unit of a skeleton from its joint positions in a standing pose.
 
@@ -298,7 +300,7 @@ def _guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence
     FrameGuess
     """
     x = np.asarray(rest_positions_file, dtype=float)
-    parents = np.asarray(parents, dtype=int)
+    parent = np.asarray(parents, dtype=int)
     if x.ndim != 2 or x.shape[1] != 3 or x.shape[0] < 2 or not np.isfinite(x).all():
         return FrameGuess("Y", None, math.nan, math.nan, 0.0, 0.0, ("no skeleton to judge",))
     evidence: list[str] = []
@@ -311,8 +313,8 @@ def _guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence
         evidence.append(f"head joints ({joint_names[heads[0]]}…) are above foot joints ({joint_names[feet[0]]}…)")
     else:
         # the legs: the two leaves farthest from the root, on chains of nearly equal length
-        root = int(np.flatnonzero(parents < 0)[0])
-        leaves = [j for j in range(len(parents)) if j not in set(parents.tolist())]
+        root = int(np.flatnonzero(parent < 0)[0])
+        leaves = [j for j in range(len(parent)) if j not in set(parent.tolist())]
         dist = np.linalg.norm(x[leaves] - x[root], axis=1)
         if len(leaves) < 3:
             return FrameGuess("Y", None, math.nan, math.nan, 0.0, 0.0, ("fewer than 3 chains: not a figure",))
@@ -327,7 +329,7 @@ def _guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence
     if norm == 0:
         return FrameGuess("Y", None, math.nan, math.nan, 0.0, 0.0, ("head and feet coincide",))
     cos = {u: float(d @ _AXIS_VECTORS[u]) / norm for u in UP_AXES}
-    up = max(UP_AXES, key=cos.get)
+    up = max(UP_AXES, key=lambda u: cos[u])
     up_conf = conf_base * float(np.clip((cos[up] - 0.5) / 0.4, 0.0, 1.0))
     if cos[up] < 0.9:
         evidence.append(f"the body axis is {math.degrees(math.acos(min(1.0, cos[up]))):.0f}° from {up}")
@@ -373,7 +375,7 @@ def guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *
                     declared_metres_per_unit=declared_metres_per_unit)
 
 
-def guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[str], parents: Sequence[int],
+def guess_skeleton_frame(rest_positions_file: np.ndarray, joint_names: Sequence[str], parents: npt.ArrayLike,
                          *, declared_metres_per_unit: float | None = None) -> FrameGuess:
     """Guess the up axis and unit of a skeleton in a standing pose (see :func:`_guess_skeleton_frame`:
     ``(J, 3)`` joint origins in file coordinates, names, parents, the stated unit)."""

@@ -177,7 +177,8 @@ def _accept(states, saving, E, T, pairs, partners, penalty, F, M, pos, max_dista
 
     A swap starts where a labeller confuses two visible markers, so both must be measured, and near
     each other, where the stretch starts: a "swap" onto a label that is missing there is more likely
-    a marker the data do not explain than a mislabel, and moving it would do harm. A stretch is deferred to the next round when an event accepted in this round touches its markers
+    a marker the data do not explain than a mislabel, and moving it would do harm. A stretch is
+    deferred to the next round when an event accepted in this round touches its markers
     or their partners at the same time: its evidence was computed against labels that just changed
     (undoing a left-right swap of the front head markers must not make the back ones look swapped).
     """

@@ -172,7 +172,7 @@ def parse(data: bytes, *, source: Source = None, units: str | float = "auto", up
         o = C @ (np.asarray(n.offset, dtype=float) * scale)
         has_position = any(_CHANNEL[c.upper()][1] == TRANSLATION for c in n.channels)
         if has_position and root_offset == "replace":
-            replaced[names[j]] = tuple(float(v) for v in o)
+            replaced[names[j]] = (float(o[0]), float(o[1]), float(o[2]))
         else:
             offsets[j] = o
         dofs = []
@@ -241,8 +241,8 @@ def _guess_units(size: float) -> tuple[str, dict]:
 def _parse_hierarchy(lines: Sequence[str], source: Source) -> list[_Node]:
     """Parse the HIERARCHY lines (iteratively: a mutated file cannot exhaust the stack)."""
     toks: list[tuple[str, int]] = []
-    for ln, line in enumerate(lines, 1):
-        toks.extend((t, ln) for t in _TOKEN.findall(line))
+    for ln, text in enumerate(lines, 1):
+        toks.extend((t, ln) for t in _TOKEN.findall(text))
     if not toks or toks[0][0].upper() != "HIERARCHY":
         where = toks[0][1] if toks else 1
         found = repr(toks[0][0][:30]) if toks else "nothing"
@@ -314,7 +314,7 @@ def _parse_hierarchy(lines: Sequence[str], source: Source) -> list[_Node]:
             count = parse_int(toks[i + 1][0], source, f"line {toks[i + 1][1]}", "CHANNELS count")
             if count > _MAX_CHANNELS:
                 raise err(i + 1, f"CHANNELS count {count} is more than {_MAX_CHANNELS}")
-            chans = []
+            chans: list[str] = []
             for k in range(count):
                 if i + 2 + k >= n:
                     raise err(n - 1, f"CHANNELS declares {count} channels, found {k}")

@@ -119,6 +119,7 @@ def _joint_channels(sk: Skeleton, q: np.ndarray, A: np.ndarray, Co: np.ndarray, 
                     and all(abs(const_out[k]) <= 1e-12 for k in range(3) if k not in covered))
         if native_t:
             for i, x in zip(tra, nat):
+                assert x is not None  # native_t: every axis is ±X/±Y/±Z
                 per_dof[i] = ("XYZ"[x[0]] + "position", full[:, x[0]])
         else:
             pos_list = [(f"{a}position", full[:, k]) for k, a in enumerate("XYZ")]
@@ -132,6 +133,7 @@ def _joint_channels(sk: Skeleton, q: np.ndarray, A: np.ndarray, Co: np.ndarray, 
         native_r = all(x is not None for x in nat) and len({x[0] for x in nat if x}) == len(nat)
         if native_r:
             for i, x in zip(rot, nat):
+                assert x is not None  # native_r: every axis is ±X/±Y/±Z
                 per_dof[i] = ("XYZ"[x[0]] + "rotation", np.rad2deg(x[1] * q[:, i]))
             if rotations == "three":
                 # zeros on the axes the joint does not turn about, after its own channels:

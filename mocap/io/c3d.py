@@ -1,4 +1,5 @@
-"""C3D marker files: read into :class:`~mocap.markers.Trajectories` (analog data in ``meta``, a model's outputs apart), write back.
+"""C3D marker files: read into :class:`~mocap.markers.Trajectories` (analog data in ``meta``, a model's
+outputs apart), write back.
 
 Reading
 -------
@@ -270,7 +271,7 @@ def _fields(ps: ParameterSection, header, layout: Layout, source: Source) -> dic
 
 def _decode(data: bytes, proc: int, layout: Layout, f: dict):
     """Vectorised decoding of the data section (the arithmetic of ``Reader.read_frames``)."""
-    from c3d.c3d import DEC_to_IEEE_BYTES  # type: ignore[import-untyped]
+    from c3d.c3d import DEC_to_IEEE_BYTES
 
     F, M = layout.n_frames, layout.n_points
     n_words = 4 * M + layout.analog_words
@@ -326,7 +327,7 @@ def _decode_pyc3d(data: bytes, layout: Layout, source: Source):
                 if analog is not None:
                     analog[i * apf:(i + 1) * apf] = np.asarray(a).T
                 got = i + 1
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - py-c3d raises anything on a damaged file; it is the file's fault
             raise FormatError(source, "data section", f"py-c3d: {type(exc).__name__}: {exc}") from None
     if got != F:
         raise FormatError(source, "data section", f"py-c3d read {got} of {F} frames")
@@ -434,18 +435,19 @@ def to_bytes(trajectories: Trajectories, *, units: str | float = "mm", up: str =
             w.set_point_labels(labels)
             _write_output_groups(w, out_groups, mo.units if mo is not None else {})
             if A:
+                assert an is not None and values is not None  # A > 0 only with analog values
                 w.set_analog_labels([str(x)[:255].encode("ascii", "replace").decode("ascii") or " "
                                      for x in (list(an.get("labels", ())) + [""] * A)[:A]])
             w.set_start_frame(max(1, int(t.first_frame)))
             empty = np.zeros((0, 0))
             frames = []
             for i in range(F):
-                a = values[i * apf:(i + 1) * apf].T if A else empty
+                a = values[i * apf:(i + 1) * apf].T if A and values is not None else empty
                 frames.append((pts[i], a))
             w.add_frames(frames)
             buf = io.BytesIO()
             w.write(buf)
-        except Exception as exc:
+        except Exception as exc:  # noqa: BLE001 - py-c3d's writer refuses what C3D cannot hold in any way it likes
             raise FormatError(source, "writing", f"py-c3d cannot write it ({type(exc).__name__}: {exc})") from None
     return buf.getvalue()
 

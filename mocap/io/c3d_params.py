@@ -48,7 +48,7 @@ def _float32(raw: bytes, proc: int) -> np.ndarray:
     """float32 values of ``raw`` in the processor's format (DEC F-floats converted to IEEE)."""
     raw = raw[:len(raw) // 4 * 4]
     if proc == 85:
-        from c3d.c3d import DEC_to_IEEE_BYTES  # type: ignore[import-untyped]
+        from c3d.c3d import DEC_to_IEEE_BYTES
 
         return np.asarray(DEC_to_IEEE_BYTES(raw), dtype=np.float32).reshape(-1)
     return np.frombuffer(raw, dtype=">f4" if proc == 86 else "<f4")

@@ -156,7 +156,8 @@ def mutate(data: bytes, rng: np.random.Generator, ext: str) -> tuple[str, bytes]
         return kind, bytes(b[:0 if rng.random() < 0.05 else _position(rng, head, size)])
     if kind == "insert":
         pos = _position(rng, head, size + 1)
-        return kind, bytes(b[:pos]) + rng.integers(0, 256, size=int(rng.integers(1, 9)), dtype=np.uint8).tobytes() + bytes(b[pos:])
+        noise = rng.integers(0, 256, size=int(rng.integers(1, 9)), dtype=np.uint8).tobytes()
+        return kind, bytes(b[:pos]) + noise + bytes(b[pos:])
     if kind == "duplicate":
         start = int(rng.integers(size))
         length = int(rng.integers(1, 200)) if rng.random() < 0.7 else int(rng.integers(1, max(size // 4, 2)))

@@ -180,7 +180,9 @@ def _bone_mesh(skeleton, nodes, globals_: np.ndarray):
     for j, off in _tips(skeleton):
         G = globals_[last_node[j]]
         segs.append((G[:3, 3], G[:3, :3] @ off + G[:3, 3], last_node[j]))
-    pos, jnt, idx = [], [], []
+    pos: list[np.ndarray] = []
+    jnt: list[int] = []
+    idx: list[int] = []
     for x0, x1, node in segs:
         d = x1 - x0
         L = float(np.linalg.norm(d))
@@ -236,6 +238,8 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
     ch = channels_from_q(lay, keys.q)  # (K, …) at the key rows
     tangents = keys.tangents
     cubic = keys.interpolation == "cubic"
+    if cubic and tangents is None:
+        raise SpecificationError("cubic keys without tangents cannot be written as CUBICSPLINE")
     rest_quat = _quat_from_matrix(np.array(sk.rest_rotations))  # (J, 4)
 
     # --- nodes with their rest-pose TRS ---------------------------------------------------------
@@ -272,6 +276,7 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
         if cubic and t_in is None:  # the readers' spline: its slopes, in = out
             t_in = t_out = spline_slopes(frames, values, keys.rate)
         if cubic:
+            assert t_in is not None and t_out is not None
             t_in = t_in.copy()
             t_out = t_out.copy()
             t_in[0] = 0.0
@@ -299,6 +304,7 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
             s = _aligned(vals)[:, None]
             t_in = t_out = None
             if cubic:
+                assert tangents is not None
                 t_in = s * quaternion_multiply(pre, tangents.into.rot[rows, c])
                 t_out = s * quaternion_multiply(pre, tangents.out.rot[rows, c])
             add_sampler(n + 1, "rotation", frames, s * vals, t_in, t_out)
@@ -308,6 +314,7 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
             vals = sk.offsets[j] + ch.trans[np.ix_(rows, tcols)] @ axes
             t_in = t_out = None
             if cubic:
+                assert tangents is not None
                 t_in = tangents.into.trans[np.ix_(rows, tcols)] @ axes
                 t_out = tangents.out.trans[np.ix_(rows, tcols)] @ axes
             add_sampler(n + 1, "translation", frames, vals, t_in, t_out)

@@ -176,7 +176,8 @@ def format_summary(s: dict) -> str:
                          + ", ".join(f"{n} {k}" for k, n in kinds.items()))
         g = s.get("frame_guess")
         if g:
-            level = "LOW confidence" if g.get("low_confidence") else f"confidence {min(g['up_confidence'], g['units_confidence']):.2f}"
+            conf = min(g["up_confidence"], g["units_confidence"])
+            level = "LOW confidence" if g.get("low_confidence") else f"confidence {conf:.2f}"
             lines.append(f"  frame       the data look {g['up']} up, {g.get('units') or 'no human-sized unit'} ({level}): "
                          + "; ".join(g.get("evidence", [])))
         if s.get("up_hint"):

@@ -21,8 +21,8 @@ __all__ = ["show", "stop_all"]
 _SERVERS: list[ViewerServer] = []
 
 
-def show(paths: Sequence[str | Path | Motion | Trajectories | Rig], *, width: int | str = "100%", height: int = 520, port: int = 0,
-         rig: str | None = None, out_dir: str | Path | None = None) -> Any:
+def show(paths: Sequence[str | Path | Motion | Trajectories | Rig], *, width: int | str = "100%", height: int = 520,
+         port: int = 0, rig: str | None = None, out_dir: str | Path | None = None) -> Any:
     """Serve ``paths`` (as :func:`~retarget.viewer.server.serve`) and return an ``IPython.display.IFrame`` of it.
 
     The last expression of a cell displays it; ``show(...).src`` is the URL with the token.

@@ -136,7 +136,7 @@ def _bounded_dls(model: JointModel, q: np.ndarray, points: np.ndarray, goals: np
     lam = damping
     D = q.size
     steps = 0
-    for steps in range(1, max_iterations + 1):
+    for steps in range(1, max_iterations + 1):  # noqa: B007 - the count is returned after the loop
         Jw = (jac[points] * sw[..., None]).reshape(-1, D) * movable
         ec = e
         if max_step is not None:

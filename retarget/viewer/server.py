@@ -355,8 +355,8 @@ class ViewerServer:
                 "keys": editor.keys}
 
 
-def serve(paths: Sequence[str | Path | Motion | Trajectories | Rig], *, port: int = 0, open_browser: bool = True, host: str = "127.0.0.1",
-          rig: str | None = None, out_dir: str | Path | None = None) -> ViewerServer:
+def serve(paths: Sequence[str | Path | Motion | Trajectories | Rig], *, port: int = 0, open_browser: bool = True,
+          host: str = "127.0.0.1", rig: str | None = None, out_dir: str | Path | None = None) -> ViewerServer:
     """Read ``paths`` (files, or in-memory Motion / Trajectories), start a :class:`ViewerServer`, open a tab.
 
     Returns the running server; ``server.url`` has the token, ``server.stop()`` ends it.
