@@ -32,7 +32,7 @@ def test_transfer_writes_the_motion_and_the_report(walk_bvh, tmp_path, capsys, t
         assert report["foot_skating_mm"] <= 2.0 and report["mapping"]["hip_l"] == "l_hip"
     else:
         assert report["end_effector_error_max_mm"] < 1.0
-    motion = load(out)
+    motion = load(out, units="cm")  # written in cm; an arm is no human figure to guess its units from
     assert isinstance(motion, Motion) and motion.n_frames == 81
     text = capsys.readouterr().out
     assert "read  walk.bvh" in text and "wrote out.bvh" in text

@@ -137,7 +137,8 @@ def _rig_for(motion: Motion, rigs: list[Rig]) -> Rig | None:
             return rig
     for name in RIG_NAMES:
         rig = load_rig(name)
-        if set(rig.skeleton.joint_names) == names:
+        # a BVH the project wrote holds the rig's joints and an End Site tip per rotating leaf
+        if set(rig.skeleton.joint_names) <= names and len(names) <= 2 * rig.skeleton.n_joints:
             return rig
     return None
 
