@@ -23,6 +23,7 @@ from pathlib import Path
 
 import numpy as np
 
+from mocap.arrays import frozen_array
 from mocap.atomic import atomic_write_bytes
 from mocap.errors import FormatError, SpecificationError
 from mocap.io.textfile import Source, decode_text, parse_float, parse_int, read_source
@@ -37,12 +38,6 @@ _TRANSLATION = re.compile(r".*_t[xyz]$", re.IGNORECASE)
 def is_translation_name(name: str) -> bool:
     """OpenSim's naming: ``pelvis_tx`` is a translation, ``hip_flexion_r`` an angle."""
     return bool(_TRANSLATION.fullmatch(name))
-
-
-def _frozen(a: np.ndarray, dtype=float) -> np.ndarray:
-    a = np.array(a, dtype=dtype, copy=True)
-    a.flags.writeable = False
-    return a
 
 
 @dataclass(frozen=True, eq=False)
@@ -87,9 +82,9 @@ class CoordinateTable:
         if not (math.isnan(rate) or (math.isfinite(rate) and rate > 0)):
             raise SpecificationError(f"rate must be positive (or NaN for a single row), got {self.rate}")
         object.__setattr__(self, "names", names)
-        object.__setattr__(self, "values", _frozen(values))
-        object.__setattr__(self, "times", _frozen(times))
-        object.__setattr__(self, "is_translation", _frozen(trans, bool))
+        object.__setattr__(self, "values", frozen_array(values))
+        object.__setattr__(self, "times", frozen_array(times))
+        object.__setattr__(self, "is_translation", frozen_array(trans, bool))
         object.__setattr__(self, "rate", rate)
 
     @property

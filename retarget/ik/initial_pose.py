@@ -12,9 +12,8 @@ import math
 
 import numpy as np
 from scipy.optimize import least_squares
-from scipy.spatial.transform import Rotation
 
-from mocap.rotations import matrix_from_axis_angle
+from mocap.rotations import matrix_from_axis_angle, tait_bryan_angles
 from mocap.skeleton import Skeleton
 
 __all__ = ["rigid_fit", "root_dofs_from_transform", "unwrap_towards"]
@@ -81,8 +80,8 @@ def _rotation_angles(axes: np.ndarray, R: np.ndarray) -> np.ndarray:
     n = len(axes)
     if n == 0:
         return np.zeros(0)
-    if n == 3 and abs(axes[0] @ axes[1]) < 1e-9 and abs(axes[1] @ axes[2]) < 1e-9:
-        return Rotation.from_matrix(R).as_davenport(axes, "intrinsic")
+    if n == 3 and np.abs(axes @ axes.T - np.eye(3)).max() < 1e-9:
+        return tait_bryan_angles(axes, R)[0]  # the branch with the middle angle within ±90°
     # General case (1, 2 or more than 3 axes, or non-orthogonal ones): Gauss–Newton on the rotation
     # error from a few starting angles of the first axis, keep the best.
 

@@ -18,12 +18,10 @@ are held there for the rest of the step (one active-set pass).
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mocap.rotations import matrix_from_axis_angle
+from mocap.rotations import matrix_from_axis_angle, tait_bryan_angles, wrap_angle
 
 __all__ = ["project_rotations", "rotation_from_dofs", "unwrap_within_limits"]
 
@@ -56,21 +54,12 @@ def _violation(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarra
 
 def _euler_init(axes: np.ndarray, R: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> list[np.ndarray] | None:
     """Both Tait-Bryan branches (the one within or nearer the limits first), or None if not orthogonal."""
-    B = axes.T.copy()
-    if np.abs(B.T @ B - np.eye(3)).max() > 1e-6:
+    if np.abs(axes @ axes.T - np.eye(3)).max() > 1e-6:
         return None
-    sign = np.ones(3)
-    if np.linalg.det(B) < 0:
-        B[:, 2] *= -1.0
-        sign[2] = -1.0
-    local = np.einsum("ba,fbc,cd->fad", B, R, B)  # Bᵀ R B: the rotation in the axes' basis
-    with warnings.catch_warnings():
-        # at gimbal lock scipy warns and sets the third angle to 0; the refinement handles it
-        warnings.simplefilter("ignore", UserWarning)
-        a = Rotation.from_matrix(local).as_euler("XYZ") * sign
-    # the other branch of a Tait-Bryan decomposition: (a1 + π, π − a2, a3 + π), signs applied
-    b = np.stack([a[:, 0] + np.pi, sign[1] * (np.pi - sign[1] * a[:, 1]), a[:, 2] + sign[2] * np.pi], axis=1)
-    b = (b + np.pi) % _TWO_PI - np.pi
+    # the project's one decomposition into angles about ordered axes (both branches; at gimbal lock the
+    # first angle is 0 and the refinement below takes over)
+    branches = tait_bryan_angles(np.broadcast_to(axes, R.shape[:-2] + (3, 3)), R)
+    a, b = branches[..., 0, :], branches[..., 1, :]
     a, b = _shift_into(a, lower, upper), _shift_into(b, lower, upper)
     va, vb = _violation(a, lower, upper), _violation(b, lower, upper)
     use_b = vb < va - 1e-12
@@ -91,10 +80,7 @@ def _clip_angle(q: np.ndarray, lower: float, upper: float) -> np.ndarray:
     if np.all(inside):
         return q
 
-    def ang(x: np.ndarray) -> np.ndarray:
-        return np.abs((x + np.pi) % _TWO_PI - np.pi)
-
-    to_lo, to_hi = ang(q - lower), ang(q - upper)
+    to_lo, to_hi = np.abs(wrap_angle(q - lower)), np.abs(wrap_angle(q - upper))
     return np.where(inside, q, np.where(to_lo <= to_hi, lower, upper))
 
 
@@ -158,10 +144,6 @@ def project_rotations(axes: np.ndarray, R_des: np.ndarray, lower: np.ndarray, up
     return best_q
 
 
-def _wrapped(d: np.ndarray) -> np.ndarray:
-    return (d + np.pi) % _TWO_PI - np.pi
-
-
 def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = None) -> np.ndarray:
     """Index ``(F,)`` of the candidate per frame: among the equally good ones (``ok (S, F)``) the
     smallest rotation at the first frame, then the one nearest the previous frame's choice (two
@@ -179,9 +161,9 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
         if ties[f]:
             idx = np.flatnonzero(ok[:, f])
             if prev is None:
-                score = np.abs(_wrapped(C[idx, f])).sum(axis=1)
+                score = np.abs(wrap_angle(C[idx, f])).sum(axis=1)
             else:
-                score = np.abs(_wrapped(C[idx, f] - prev)).sum(axis=1)
+                score = np.abs(wrap_angle(C[idx, f] - prev)).sum(axis=1)
             choice[f] = idx[int(np.argmin(score))]
         prev = C[choice[f], f]
     return choice
