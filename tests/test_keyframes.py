@@ -314,6 +314,7 @@ def test_keyframe_json_round_trip(tmp_path):
 def test_search_kinematics_equal_the_reference_fk(rig):
     from mocap import load_rig
     from mocap.channels import channel_layout, channels_from_q
+    from retarget.keyframes.channel_kinematics import ChannelKinematics
 
     sk = load_rig(rig).skeleton
     rng = np.random.default_rng(3)
@@ -321,6 +322,6 @@ def test_search_kinematics_equal_the_reference_fk(rig):
     hi = np.where(np.isfinite(sk.upper), sk.upper, 1.0)
     q = rng.uniform(lo, hi, (7, sk.n_dofs))
     pts = measurement_points(sk)
-    fast = span_errors._ChannelKinematics(sk, pts).positions(channels_from_q(channel_layout(sk), q))
+    fast = ChannelKinematics(sk, pts).positions(channels_from_q(channel_layout(sk), q))
     ref = attached_point_positions(forward_kinematics(sk, q), *pts)
     np.testing.assert_allclose(fast, ref, atol=1e-12)

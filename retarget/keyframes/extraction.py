@@ -69,9 +69,11 @@ from mocap.channels import (
 )
 from mocap.errors import FormatError, SpecificationError
 from mocap.interpolation import check_interpolation
+from mocap.io.gltf_curves import NLERP_CHECKED
 from mocap.keyframes import Keyframes
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.motion import Motion
+from mocap.spline_tangents import secant_tangents, spline_tangents
 from retarget.contacts import contact_key_frames, detect_foot_contacts
 from retarget.keyframes.search import search_keys
 from retarget.keyframes.span_errors import (
@@ -81,8 +83,10 @@ from retarget.keyframes.span_errors import (
     measurement_points,
     span_rates,
 )
+from retarget.keyframes.spline_search import spline_key_frames
 
 __all__ = [
+    "INTERPOLATIONS",
     "METHODS",
     "KeyframeResult",
     "UniformResult",
@@ -96,6 +100,9 @@ __all__ = [
 
 #: Search methods of :func:`extract_keyframes`.
 METHODS = ("greedy", "optimal")
+#: Interpolations :func:`extract_keyframes` bounds: the spline Blender and three.js play (cubic keys
+#: with :func:`mocap.spline_tangents.spline_tangents`), fitted cubic tangents (three.js only), slerp.
+INTERPOLATIONS = ("spline", "cubic", "slerp")
 
 #: A reconstruction may exceed the tolerance by this much (metres) through rounding alone.
 ROUNDING_SLACK = 1e-9
@@ -183,6 +190,32 @@ def _resolve_contacts(motion: Motion, contacts) -> np.ndarray | None:
     return c.astype(bool)
 
 
+def _check_interpolation(interpolation: str, per_joint: bool) -> None:
+    if interpolation not in INTERPOLATIONS:
+        raise SpecificationError(f"unknown interpolation {interpolation!r}; use one of {', '.join(INTERPOLATIONS)}")
+    if interpolation == "spline" and per_joint:
+        raise SpecificationError("per-joint keys are not available with the spline interpolation "
+                                 "(use cubic or slerp)")
+
+
+def _keys(motion: Motion, frames: np.ndarray, interpolation: str, jf) -> Keyframes:
+    """The :class:`Keyframes` of ``frames`` as ``interpolation`` plays them."""
+    if interpolation == "spline":
+        return spline_tangents(Keyframes.from_motion(motion, frames, interpolation="slerp"))
+    meta = dict(motion.meta)
+    if interpolation == "slerp" and jf is None:
+        meta[NLERP_CHECKED] = True  # the search bounded nlerp (Blender's LINEAR) too
+    return Keyframes.from_motion(motion, frames, interpolation=interpolation, joint_frames=jf, meta=meta)
+
+
+def _measured_errors(motion: Motion, keys: Keyframes, tips: bool) -> np.ndarray:
+    """``(F, P)`` metres, independently of the search; slerp pose keys: the worse of slerp and nlerp."""
+    err = keyframe_errors(motion, keys, tips=tips)
+    if keys.meta.get(NLERP_CHECKED):
+        err = np.maximum(err, keyframe_errors(motion, secant_tangents(keys), tips=tips))
+    return err
+
+
 def extract_keyframes(motion: Motion, tolerance: float, *, method: str = "optimal",
                       interpolation: str = "cubic", contacts="auto", per_joint: bool = False,
                       tips: bool = True, max_span: int | None = None) -> KeyframeResult:
@@ -192,18 +225,21 @@ def extract_keyframes(motion: Motion, tolerance: float, *, method: str = "optima
     ----------
     motion : Motion
     tolerance : float, metres (> 0)
-    method : ``"greedy"`` or ``"optimal"`` (module docstring)
-    interpolation : ``"cubic"`` (default: glTF CUBICSPLINE, 2–4× fewer keys) or ``"slerp"`` (glTF LINEAR)
+    method : ``"greedy"`` or ``"optimal"`` (module docstring); the spline has its own search
+        (:mod:`~retarget.keyframes.spline_search`) and ignores it
+    interpolation : ``"cubic"`` (default: fitted Hermite tangents, what three.js plays; Blender drops
+        them), ``"spline"`` (cubic keys whose tangents are the clamped C² spline's, what Blender and
+        three.js both play) or ``"slerp"`` (glTF LINEAR; pose keys bound the worse of slerp and nlerp)
     contacts : ``"auto"`` (detect), ``"none"``/None, or ``(F, 2)`` bool; keys are forced where each
         contact run begins and ends
-    per_joint : each joint gets its own key times (``keys.joint_frames``)
+    per_joint : each joint gets its own key times (``keys.joint_frames``; not with ``"spline"``)
     tips : also bound the leaf tips (:func:`measurement_points`)
     max_span : optional cap on span length in frames
     """
     _check_motion(motion)
     if method not in METHODS:
         raise SpecificationError(f"unknown method {method!r}; use one of {', '.join(METHODS)}")
-    check_interpolation(interpolation)
+    _check_interpolation(interpolation, per_joint)
     tolerance = float(tolerance)
     if not (np.isfinite(tolerance) and tolerance > 0):
         raise SpecificationError(f"tolerance must be a positive number of metres, got {tolerance}")
@@ -216,26 +252,30 @@ def extract_keyframes(motion: Motion, tolerance: float, *, method: str = "optima
     forced = np.unique(np.concatenate([[0, F - 1], forced_c])).astype(np.int64)
     span = F if max_span is None else int(max_span)
     points = measurement_points(motion.skeleton, tips=tips)
+    jf = None
     if F == 1:
-        frames, n_greedy, jf = np.array([0]), 1, None
+        frames, n_greedy = np.array([0]), 1
+    elif interpolation == "spline":
+        frames = spline_key_frames(motion, tolerance, forced, span, points)
+        n_greedy = int(frames.size)
     elif not per_joint:
         ev = PoseSpanErrors(motion, interpolation, tolerance, points)
         roots = np.array(motion.skeleton.roots)
         cone_xyz = ev.ref[:, roots]  # joint origins come first in the points
         frames, n_greedy = search_keys(ev, method, forced, span, cone_xyz, tolerance, interpolation)
-        jf = None
     else:
         frames, jf, n_greedy = _per_joint_search(motion, tolerance, method, interpolation, forced, span, points,
-                                               tips)
-    keys = Keyframes.from_motion(motion, frames, interpolation=interpolation, joint_frames=jf)
+                                                 tips)
+    keys = _keys(motion, frames, interpolation, jf)
     seconds = time.perf_counter() - t0
-    err = keyframe_errors(motion, keys, tips=tips)
+    err = _measured_errors(motion, keys, tips)
     max_err = float(err.max(initial=0.0))
     if max_err > tolerance + ROUNDING_SLACK:  # internal invariant: the search's bound is the real one
         raise AssertionError(f"keyframe reconstruction error {max_err * 1e3:.6f} mm exceeds the tolerance "
                              f"{tolerance * 1e3:.6f} mm (a bug)")
     exhaustive = max_span is None or span >= int(np.diff(forced).max(initial=0))
-    return KeyframeResult(keys, method, interpolation, tolerance, max_err, float(err.mean()) if err.size else 0.0,
+    return KeyframeResult(keys, "spline" if interpolation == "spline" else method, interpolation, tolerance,
+                          max_err, float(err.mean()) if err.size else 0.0,
                           err.max(axis=1) if err.size else np.zeros(F), seconds, forced_c,
                           c, int(n_greedy), bool(exhaustive))
 

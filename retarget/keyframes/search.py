@@ -1,13 +1,15 @@
-"""The two searches for key frames on one segment between forced keys: greedy and optimal.
+"""The two searches for key frames between forced keys: greedy and optimal, every segment at once.
 
 Feasibility is **not monotone** in the span's end (a longer span can be feasible when a shorter one
-from the same key is not — even for plain linear interpolation of one coordinate), so neither search
-assumes it. See :mod:`retarget.keyframes.extraction` for the methods and the cut-offs.
+from the same key is not — even for plain linear interpolation of one coordinate), so the optimal
+search does not assume it. See :mod:`retarget.keyframes.extraction` for the methods and the cut-offs.
+
+Forced keys split the clip into independent segments. Both searches advance every segment in the
+same step, so that one call of the span evaluator serves all of them: the cost of a numpy call is
+paid per step (tens of steps), not per segment and key (thousands), which is what dominated before.
 """
 
 from __future__ import annotations
-
-import itertools
 
 import numpy as np
 
@@ -15,50 +17,129 @@ from retarget.keyframes.span_errors import SpanErrors
 
 __all__ = ["search_keys"]
 
+#: Spans screened and checked per call of the evaluator (bounds the temporary arrays of cubic tangents).
+_PAIRS = 4096
 
-# --- the two searches on one segment ---------------------------------------------------------------
-def _greedy_segment(ev: SpanErrors, a: int, b: int, max_span: int, first_block: int = 16) -> list[int]:
-    """Keys ``a … b``, each span pushed as far as a quick search finds it feasible.
 
-    From key ``i`` the ends ``i+2 … i+first_block`` are tested together and, if one fails, the next
-    key goes just before the first failure. If all pass, the span is doubled while it stays feasible
-    and the last feasible end is then narrowed down between the last success and the first failure
-    (eight ends tested per round). Every chosen span is checked on every frame, so the bound holds;
+def _feasible(ev: SpanErrors, i: np.ndarray, j: np.ndarray) -> np.ndarray:
+    """``ev.feasible_edges`` in chunks of :data:`_PAIRS` spans; spans ``i → i+1`` are feasible without a test."""
+    ok = j - i <= 1
+    idx = np.flatnonzero(~ok)
+    for s in range(0, idx.size, _PAIRS):
+        sl = idx[s:s + _PAIRS]
+        ok[sl] = ev.feasible_edges(i[sl], j[sl])
+    return ok
+
+
+def _ranges(starts: np.ndarray, stops: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """``(owner, value)``: every integer of ``[starts[n], stops[n]]`` with the index ``n`` it came from."""
+    n = np.maximum(stops - starts + 1, 0)
+    owner = np.repeat(np.arange(starts.size), n)
+    first = np.cumsum(n) - n
+    return owner, starts[owner] + (np.arange(int(n.sum())) - first[owner])
+
+
+# --- greedy ------------------------------------------------------------------------------------------
+def _greedy(ev: SpanErrors, forced: np.ndarray, max_span: int, block: int = 24) -> np.ndarray:
+    """Keys of every segment, each span pushed to just before the first infeasible end.
+
+    From key ``i`` the ends ``i+2 … i+block`` are tested together; while all of them are feasible the
+    window doubles (only the new ends are tested). The next key goes before the first failure (or at
+    the segment's end or ``max_span``). Every chosen span is checked on every frame, so the bound holds;
     because feasibility is not monotone the result is a good solution, not the fewest keys.
     """
-    keys = [a]
-    i = a
-    while i < b:
-        limit = min(b, i + max_span)
-        js = np.arange(i + 2, min(i + first_block, limit) + 1)
-        reach = i + 1
-        if js.size:
-            bad = np.flatnonzero(ev.edge_errors(i, js) > 1.0)
-            reach = int(js[bad[0]]) - 1 if bad.size else int(js[-1])
-            if not bad.size and reach < limit:
-                good, step, fail = reach, first_block, None
-                while fail is None and good < limit:
-                    nxt = min(limit, good + step)
-                    if ev.edge_errors(i, [nxt])[0] <= 1.0:
-                        good = nxt
-                        step *= 2
-                    else:
-                        fail = nxt
-                while fail is not None and fail - good > 1:
-                    cand = np.unique(np.linspace(good, fail, 10).round().astype(np.int64)[1:-1])
-                    cand = cand[(cand > good) & (cand < fail)]
-                    ok = ev.edge_errors(i, cand) <= 1.0
-                    first_bad = np.flatnonzero(~ok)
-                    if first_bad.size:
-                        fail = int(cand[first_bad[0]])
-                        prior = cand[:first_bad[0]]
-                        good = int(prior[-1]) if prior.size else good
-                    else:
-                        good = int(cand[-1])
-                reach = good
-        keys.append(reach)
-        i = reach
-    return keys
+    cur = forced[:-1].astype(np.int64).copy()
+    end = forced[1:].astype(np.int64)
+    tested = cur + 1  # every end up to here is feasible from cur
+    window = np.full(cur.size, block, dtype=np.int64)
+    keys = [forced.astype(np.int64)]
+    active = cur < end
+    while active.any():
+        seg = np.flatnonzero(active)
+        limit = np.minimum(end[seg], cur[seg] + max_span)
+        hi = np.minimum(limit, cur[seg] + window[seg])
+        owner, j = _ranges(tested[seg] + 1, hi)
+        ok = _feasible(ev, cur[seg][owner], j)
+        fail = np.full(seg.size, np.iinfo(np.int64).max)
+        np.minimum.at(fail, owner[~ok], j[~ok])
+        failed = fail < np.iinfo(np.int64).max
+        reach = np.where(failed, fail - 1, hi)
+        done = failed | (hi >= limit)
+        tested[seg] = np.where(done, reach, hi)
+        window[seg] = np.where(done, block, 2 * window[seg])
+        moved = seg[done]
+        cur[moved] = reach[done]
+        tested[moved] = cur[moved] + 1
+        keys.append(cur[moved][cur[moved] < end[moved]])
+        active = cur < end
+    return np.unique(np.concatenate(keys))
+
+
+# --- optimal -----------------------------------------------------------------------------------------
+def _reach(ev: SpanErrors, i: np.ndarray, j: np.ndarray, n_frames: int) -> np.ndarray:
+    """``(n_frames,)``: per end ``j``, the farthest start ``i`` of a feasible candidate span (−1: none).
+
+    One feasible span per end is all a breadth-first layer needs, so the candidates of each end are
+    tried farthest start first, in rounds of 1, 2, 4 … starts per end; an end stops being tried as
+    soon as one of its spans is feasible (most ends are settled by their first one or two starts).
+    """
+    best = np.full(n_frames, -1, dtype=np.int64)
+    if j.size == 0:
+        return best
+    order = np.lexsort((-i, j))  # by end, then farthest start first
+    i, j = i[order], j[order]
+    first = np.flatnonzero(np.r_[True, j[1:] != j[:-1]])
+    rank = np.arange(j.size) - np.repeat(first, np.diff(np.r_[first, j.size]))
+    lo, width = 0, 1
+    while lo <= int(rank.max()):
+        sel = np.flatnonzero((rank >= lo) & (rank < lo + width))
+        sel = sel[best[j[sel]] < 0]
+        if sel.size:
+            ok = _feasible(ev, i[sel], j[sel])
+            np.maximum.at(best, j[sel[ok]], i[sel[ok]])
+        lo, width = lo + width, 2 * width
+    return best
+
+
+def _optimal(ev: SpanErrors, forced: np.ndarray, max_span: int, cone: np.ndarray | None) -> np.ndarray:
+    """Fewest keys in every segment: breadth-first search over the DAG of feasible spans, all segments at once.
+
+    Layer ``L`` holds the frames first reached with ``L`` keys from their segment's start. Each frame is
+    expanded once, towards every end of its segment not reached yet (within ``max_span`` and the root
+    cut-off ``cone``: ``cone[i]`` the last end allowed from ``i``), never stopping at the first infeasible
+    span; the candidate spans of a layer are screened at probe frames and the survivors checked on every
+    frame, for all segments together. A segment stops when its end is reached. Among the starts of a
+    layer reaching the same end, the farthest is kept.
+    """
+    F = ev.n_frames
+    big = np.iinfo(np.int64).max // 4
+    seg_of = np.clip(np.searchsorted(forced, np.arange(F), side="right") - 1, 0, forced.size - 2)
+    seg_end = forced[1:][seg_of]  # (F,) the end of the segment a frame starts spans in
+    count = np.full(F, big, dtype=np.int64)  # keys needed to reach a frame from its segment's start
+    prev = np.full(F, -1, dtype=np.int64)
+    frontier = forced[:-1].astype(np.int64)
+    level = 1
+    while frontier.size:
+        jmax = np.minimum(seg_end[frontier], frontier + max_span)
+        if cone is not None:
+            jmax = np.minimum(jmax, np.maximum(cone[frontier], frontier + 1))
+        owner, j = _ranges(frontier + 1, jmax)
+        i = frontier[owner]
+        fresh = count[j] > level + 1
+        best = _reach(ev, i[fresh], j[fresh], F)
+        reached = np.flatnonzero(best >= 0)
+        count[reached] = level + 1
+        prev[reached] = best[reached]
+        level += 1
+        nxt = reached[~np.isin(reached, forced)]
+        frontier = nxt[count[seg_end[nxt]] >= big]  # segments whose end is reached stop
+    keys = [int(f) for f in forced]
+    for a, b in zip(forced[:-1], forced[1:]):
+        f = int(b)
+        while f != a:
+            f = int(prev[f])
+            keys.append(f)
+    return np.unique(np.array(keys, dtype=np.int64))
 
 
 def _root_cone_limits(root_xyz: np.ndarray, a: int, b: int, tolerance: float, max_span: int) -> np.ndarray:
@@ -123,95 +204,32 @@ def _root_cubic_limits(root_xyz: np.ndarray, rate: float, a: int, b: int, tolera
     return limits
 
 
-def _optimal_segment(ev: SpanErrors, a: int, b: int, max_span: int, greedy: list[int],
-                     cone: np.ndarray | None, chunk: int = 8) -> list[int]:
-    """Fewest keys ``a … b``: breadth-first search over the DAG of feasible spans.
-
-    Layer ``L`` holds the frames first reached with ``L`` keys. Each frame is expanded once, towards
-    every end not yet reached (within ``max_span`` and the root cut-off ``cone``), never stopping at
-    the first infeasible span. The frames of a layer are expanded in chunks, farthest first: a chunk's
-    candidate spans are screened together at probe frames, then checked on every frame start by start,
-    so that ends already reached from a farther frame are not checked again. The search stops as
-    soon as the segment's end is reached. Spans ``i → i+1`` and the greedy
-    solution's spans are known to be feasible and added without a test.
-    """
-    n = b - a + 1
-    big = np.iinfo(np.int64).max // 4
-    count = np.full(n, big, dtype=np.int64)
-    prev = np.full(n, -1, dtype=np.int64)
-    count[0] = 1
-    greedy_next = dict(itertools.pairwise(greedy))
-    frontier = np.array([a], dtype=np.int64)
-    level = 1
-    while count[n - 1] >= big and frontier.size:
-        nxt = level + 1
-        for i in frontier:
-            for j in (i + 1, greedy_next.get(int(i))):
-                if j is not None and j <= b and count[j - a] > nxt:
-                    count[j - a] = nxt
-                    prev[j - a] = i
-        order = frontier[::-1]
-        for c0 in range(0, order.size, chunk):
-            starts, ends = [], []
-            for i in order[c0:c0 + chunk]:
-                jmax = min(b, int(i) + max_span)
-                if cone is not None:
-                    jmax = min(jmax, int(cone[i - a]))
-                if jmax < i + 2:
-                    continue
-                cand = np.arange(i + 2, jmax + 1)
-                cand = cand[count[cand - a] > nxt]
-                starts.append(np.full(cand.size, i))
-                ends.append(cand)
-            if not starts:
-                continue
-            si = np.concatenate(starts)
-            ej = np.concatenate(ends)
-            if si.size == 0:
-                continue
-            alive = ev.screen_edges(si, ej)
-            # full checks start by start, skipping ends an earlier (farther) start already reached
-            for i in order[c0:c0 + chunk]:
-                sel = alive & (si == i)
-                sel[sel] = count[ej[sel] - a] > nxt
-                if not sel.any():
-                    continue
-                js = ej[sel]
-                for j in js[ev.edge_errors(i, js) <= 1.0]:
-                    if count[j - a] > nxt:
-                        count[j - a] = nxt
-                        prev[j - a] = i
-                if count[n - 1] <= nxt:
-                    break
-            if count[n - 1] <= nxt:  # the end is reached: no later frame of this layer can do better
-                break
-        frontier = np.flatnonzero(count == nxt) + a
-        level = nxt
-    path = [b]
-    while path[-1] != a:
-        path.append(int(prev[path[-1] - a]))
-    return path[::-1]
+def _cone(cone_xyz, ev: SpanErrors, forced: np.ndarray, tolerance: float, interpolation: str,
+          max_span: int) -> np.ndarray:
+    """``(F,)``: the last end the root-translation cut-off allows from each start (the segment's end if none)."""
+    limits = np.full(ev.n_frames, ev.n_frames - 1, dtype=np.int64)
+    for a, b in zip(forced[:-1], forced[1:]):
+        a, b = int(a), int(b)
+        limits[a:b] = (_root_cone_limits(cone_xyz, a, b, tolerance, max_span) if interpolation == "slerp"
+                       else _root_cubic_limits(cone_xyz, ev.rate, a, b, tolerance, max_span))
+    return limits
 
 
 def search_keys(ev: SpanErrors, method: str, forced: np.ndarray, max_span: int,
-            cone_xyz: np.ndarray | None, tolerance: float, interpolation: str = "slerp") -> tuple[np.ndarray, int]:
-    """Keys over the whole clip, segment by segment between forced keys: ``(frames, greedy count)``."""
-    keys: list[int] = [int(forced[0])]
-    n_greedy = 1
-    for a, b in itertools.pairwise(forced):
-        a, b = int(a), int(b)
-        g = _greedy_segment(ev, a, b, max_span)
-        n_greedy += len(g) - 1
-        if method == "optimal":
-            cone = None
-            if cone_xyz is not None:
-                cone = (_root_cone_limits(cone_xyz, a, b, tolerance, max_span) if interpolation == "slerp"
-                        else _root_cubic_limits(cone_xyz, ev.rate, a, b, tolerance, max_span))
-            seg = _optimal_segment(ev, a, b, max_span, g, cone)
-            if len(seg) > len(g):  # cannot happen: greedy's spans are in the graph
-                seg = g
-        else:
-            seg = g
-        keys.extend(seg[1:])
-    return np.array(keys, dtype=np.int64), n_greedy
+                cone_xyz: np.ndarray | None, tolerance: float, interpolation: str = "slerp") -> tuple[np.ndarray, int]:
+    """Keys over the whole clip, every segment between forced keys searched at once: ``(frames, greedy count)``.
 
+    ``cone_xyz (F, R, 3)`` root positions for the optimal search's cut-off (None: no cut-off; the
+    polynomial test of ``interpolation``, a line for slerp, a cubic otherwise).
+    """
+    forced = np.unique(np.asarray(forced, dtype=np.int64))
+    if forced.size < 2:
+        return forced, int(forced.size)
+    greedy = _greedy(ev, forced, max_span)
+    if method != "optimal":
+        return greedy, int(greedy.size)
+    cone = None if cone_xyz is None else _cone(cone_xyz, ev, forced, tolerance, interpolation, max_span)
+    best = _optimal(ev, forced, max_span, cone)
+    if best.size > greedy.size:  # cannot happen: greedy's spans are in the graph
+        best = greedy
+    return best, int(greedy.size)

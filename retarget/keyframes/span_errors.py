@@ -23,8 +23,9 @@ from mocap.interpolation import fit_span_tangents, interpolate_channels
 from mocap.keyframes import Keyframes
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.motion import Motion
-from mocap.quaternions import matrix_from_quaternion, quaternion_multiply
+from mocap.quaternions import quaternion_multiply
 from mocap.skeleton import Skeleton
+from retarget.keyframes.channel_kinematics import ChannelKinematics
 
 __all__ = ["JointSpanErrors", "PoseSpanErrors", "SpanErrors", "keyframe_errors", "measurement_points",
            "point_positions", "span_rates"]
@@ -71,61 +72,6 @@ def keyframe_errors(motion: Motion, keys: Keyframes, *, tips: bool = True) -> np
     ref = point_positions(motion.skeleton, motion.q, pts)
     rec = point_positions(motion.skeleton, keys.reconstruct(), pts)
     return np.linalg.norm(rec - ref, axis=-1)
-
-
-# --- batched forward kinematics from channels ------------------------------------------------------
-class _ChannelKinematics:
-    """Point positions from interpolated channels, for batches of poses (the search's inner loop)."""
-
-    def __init__(self, skeleton: Skeleton, points: tuple[np.ndarray, np.ndarray]):
-        self.skeleton = skeleton
-        self.layout = lay = channel_layout(skeleton)
-        J = skeleton.n_joints
-        self.R_rest = np.array(skeleton.rest_rotations)
-        self.offsets = np.array(skeleton.offsets)
-        depth = np.zeros(J, dtype=np.int64)
-        for j in range(J):
-            depth[j] = 0 if skeleton.parents[j] < 0 else depth[skeleton.parents[j]] + 1
-        self.levels = [np.flatnonzero(depth == d) for d in range(int(depth.max()) + 1)]
-        self.level_parents = [skeleton.parents[js] for js in self.levels]
-        self.rot_groups = []  # rotation channels by their position within the joint
-        for m in range(int(lay.rot_order.max()) + 1 if lay.n_rot else 0):
-            chs = np.flatnonzero(lay.rot_order == m)
-            self.rot_groups.append((chs, lay.rot_joint[chs]))
-        A = np.zeros((lay.n_trans, J, 3))
-        for c in range(lay.n_trans):
-            A[c, lay.trans_joint[c]] = lay.trans_axis[c]
-        self.trans_map = A
-        self.point_joint, self.point_offset = points
-
-    def positions(self, ch: Channels) -> np.ndarray:
-        """``(B, P, 3)`` metres for channel values batched ``(B, …)``."""
-        lay = self.layout
-        B = ch.rot.shape[0]
-        R = np.broadcast_to(self.R_rest, (B,) + self.R_rest.shape).copy()
-        for chs, js in self.rot_groups:
-            R[:, js] = R[:, js] @ matrix_from_quaternion(ch.rot[:, chs])
-        t = np.broadcast_to(self.offsets, (B,) + self.offsets.shape).copy()
-        if lay.n_trans:
-            t += np.einsum("bc,cjx->bjx", ch.trans, self.trans_map)
-        Rw = np.empty_like(R)
-        tw = np.empty_like(t)
-        for js, ps in zip(self.levels, self.level_parents):
-            roots = ps < 0
-            if np.all(roots):
-                Rw[:, js] = R[:, js]
-                tw[:, js] = t[:, js]
-                continue
-            jr, pr = js[roots], js[~roots]
-            if jr.size:
-                Rw[:, jr] = R[:, jr]
-                tw[:, jr] = t[:, jr]
-            pp = ps[~roots]
-            Rp = Rw[:, pp]
-            Rw[:, pr] = Rp @ R[:, pr]
-            tw[:, pr] = np.einsum("bjxy,bjy->bjx", Rp, t[:, pr]) + tw[:, pp]
-        pj = self.point_joint
-        return np.einsum("bpxy,py->bpx", Rw[:, pj], self.point_offset) + tw[:, pj]
 
 
 def _subset(ch: Channels, rot: np.ndarray, trans: np.ndarray) -> Channels:
@@ -222,6 +168,15 @@ class _ChannelSpans:
             return None
         return fit_span_tangents(self.ch, self.rates, i, j, self.rate)
 
+    def nlerp(self, i: np.ndarray, j: np.ndarray, k: np.ndarray) -> Channels:
+        """Blender's ``LINEAR``: quaternion components lerped (the second key in the first's hemisphere), normalised."""
+        u = ((k - i) / (j - i))[:, None, None]
+        a, b = self.ch.rot[i], self.ch.rot[j]
+        b = np.where(np.sum(a * b, axis=-1, keepdims=True) < 0.0, -b, b)
+        rot = (1.0 - u) * a + u * b
+        ta, tb = self.ch.trans[i], self.ch.trans[j]
+        return Channels(rot / np.linalg.norm(rot, axis=-1, keepdims=True), ta + u[:, :, 0] * (tb - ta))
+
     def __call__(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, tangents=None) -> Channels:
         u = (k - i) / (j - i)
         dt = (j - i) / self.rate
@@ -240,24 +195,37 @@ def span_rates(motion: Motion, ch_layout, interpolation: str) -> Channels | None
 
 
 class PoseSpanErrors(SpanErrors):
-    """Every measured point, every joint interpolated between the same two keys."""
+    """Every measured point, every joint interpolated between the same two keys.
+
+    For slerp keys (``nlerp=True``, the default) a frame's error is the larger of slerp's (three.js
+    plays glTF ``LINEAR`` rotations so) and nlerp's (Blender does), so that the bound holds in both.
+    """
 
     def __init__(self, motion: Motion, interpolation: str, tolerance: float,
-                 points: tuple[np.ndarray, np.ndarray]):
+                 points: tuple[np.ndarray, np.ndarray], *, nlerp: bool = True):
         sk = motion.skeleton
         self.rate = motion.rate
         self.n_frames = motion.n_frames
         self.tolerance = float(tolerance)
         lay = channel_layout(sk)
-        self.kin = _ChannelKinematics(sk, points)
+        self.kin = ChannelKinematics(sk, points)
         self.spans = _ChannelSpans(channels_from_q(lay, motion.q), span_rates(motion, lay, interpolation),
                                    motion.rate, interpolation)
         self.ref = point_positions(sk, motion.q, points)
         self.batch = max(256, int(_BATCH * 24 / max(sk.n_joints, 1)))
+        self.nlerp = bool(nlerp) and interpolation == "slerp"
 
     def _frame_errors(self, i, j, k, tangents):
-        pos = self.kin.positions(self.spans(i, j, k, tangents))
-        err = np.sqrt(np.sum((pos - self.ref[k]) ** 2, axis=-1)).max(axis=-1)
+        ch = self.spans(i, j, k, tangents)
+        ref = self.ref[k]
+        if self.nlerp:  # the worse of slerp (three.js) and nlerp (Blender), in one evaluation
+            nl = self.spans.nlerp(i, j, k)
+            ch = Channels(np.concatenate([ch.rot, nl.rot]), np.concatenate([ch.trans, nl.trans]))
+            ref = np.concatenate([ref, ref])
+        pos = self.kin.positions(ch)
+        err = np.sqrt(np.sum((pos - ref) ** 2, axis=-1)).max(axis=-1)
+        if self.nlerp:
+            err = np.maximum(err[:k.size], err[k.size:])
         return err / self.tolerance
 
 
