@@ -28,10 +28,9 @@ FLOAT_TOL = 2e-6  # float32 in the file and in Blender
 def walk():
     from mocap.synth import CaptureSpec, MotionSpec, synthesize
     from retarget import pipeline
-    from retarget.transfer import transfer
 
     capture, _ = synthesize(CaptureSpec(motion=MotionSpec("walk", seconds=3.0, rate=60.0)), rng=5)
-    return transfer(pipeline.fit_capture(capture, load_rig("human")).motion, "game").motion
+    return pipeline.transfer_motion(pipeline.fit_capture(capture, load_rig("human")).motion, "game").motion
 
 
 def played_in_blender(blender, path, keys):
@@ -42,8 +41,12 @@ def played_in_blender(blender, path, keys):
 
 
 @pytest.mark.parametrize(("interp", "ext", "per_joint"),
-                         [("cubic", ".glb", False), ("slerp", ".gltf", False), ("cubic", ".glb", True)])
+                         [("spline", ".glb", False), ("cubic", ".glb", False), ("slerp", ".gltf", False),
+                          ("slerp", ".glb", True), ("cubic", ".glb", True)])
 def test_keys_play_within_the_bound_in_blender(blender, walk, tmp_path, interp, ext, per_joint):
+    """Spline keys and slerp pose keys are written as found (the extractor bounded what Blender plays:
+    the spline, nlerp); the others get keys added by the writer until Blender plays their curve."""
+    from mocap.spline_tangents import secant_tangents
     from retarget.keyframes import extract_keyframes
 
     r = extract_keyframes(walk, TOLERANCE, interpolation=interp, per_joint=per_joint,
@@ -51,7 +54,12 @@ def test_keys_play_within_the_bound_in_blender(blender, walk, tmp_path, interp, 
     path = tmp_path / f"walk_{interp}{ext}"
     save_gltf(r.keys, path, mesh=not per_joint)  # without a mesh the importer makes objects, not bones
     P, out = played_in_blender(blender, path, r.keys)
-    own = joint_positions(walk.skeleton, r.keys.reconstruct())
+    as_found = interp == "spline" or (interp == "slerp" and not per_joint)
+    if as_found:
+        assert out["fcurves"]["max_keys_per_fcurve"] == r.n_keys  # nothing added for the readers
+    # what Blender should play: the spline (the keys' own curve), nlerp for LINEAR keys as found
+    blender_curve = secant_tangents(r.keys) if interp == "slerp" and as_found else r.keys
+    own = joint_positions(walk.skeleton, blender_curve.reconstruct())
     vs_keys = float(np.linalg.norm(P - own, axis=-1).max())
     vs_dense = float(np.linalg.norm(P - walk.joint_positions(), axis=-1).max())
     print(f"[blender {out['blender']}] {path.name}: {r.n_keys} keys of {walk.n_frames} frames, "

@@ -205,7 +205,7 @@ def check_playback(path: Path, keys: Keyframes) -> float:
 
 
 @pytest.mark.parametrize("ext", [".gltf", ".glb"])
-@pytest.mark.parametrize("interp", ["slerp", "cubic"])
+@pytest.mark.parametrize("interp", ["slerp", "cubic", "spline"])
 def test_playback_matches_the_reconstruction_on_the_human_rig(tmp_path, interp, ext):
     _, keys = human_keys(interp)
     path = tmp_path / f"walk{ext}"
@@ -220,6 +220,21 @@ def test_playback_matches_the_reconstruction_on_the_human_rig(tmp_path, interp, 
     assert {s["interpolation"] for s in samplers} == {"LINEAR" if interp == "slerp" else "CUBICSPLINE"}
     times = accessor(doc, blob, samplers[0]["input"])
     np.testing.assert_allclose(times, keys.times, atol=1e-6)
+
+
+def test_spline_keys_hold_the_bound_as_the_specification_plays_them(tmp_path):
+    """The spline's keys, written as found, played by this sampler: within the bound of the dense motion."""
+    m, contacts = make_motion("walk", duration=1.5)
+    r = extract_keyframes(m, 0.01, interpolation="spline", contacts=contacts)
+    path = tmp_path / "walk_spline.glb"
+    save_gltf(r.keys, path, curves="keys")
+    doc, blob = read_gltf(path)
+    assert {s["interpolation"] for s in doc["animations"][0]["samplers"]} == {"CUBICSPLINE"}
+    played = played_joint_positions(path, m.skeleton, m.rate, m.n_frames)
+    err = float(np.linalg.norm(played - m.joint_positions(), axis=-1).max())
+    print(f"spline: {r.n_keys} keys of {m.n_frames} frames, spec sampler {err * 1e3:.4f} mm from the dense motion")
+    assert r.n_keys < m.n_frames / 4
+    assert err <= 0.01 + PLAYBACK_TOL
 
 
 @pytest.mark.parametrize("interp", ["slerp", "cubic"])

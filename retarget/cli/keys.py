@@ -16,8 +16,13 @@ the reduction does not make the feet slide.
 
   --method greedy    extend each span until it fails (fast)
   --method optimal   fewest keys for the bound (breadth-first search over all feasible spans)
-  --interp slerp     rotations slerped, translations linear (glTF LINEAR)
-  --interp cubic     cubic Hermite with tangents fitted per span (glTF CUBICSPLINE; fewer keys)
+  --interp spline    (default) glTF CUBICSPLINE keys whose tangents are the clamped C2 spline through
+                     the values: what Blender (which drops the file's tangents) and three.js both play
+  --interp slerp     glTF LINEAR; the bound holds for slerp (three.js) and nlerp (Blender)
+  --interp cubic     cubic Hermite with tangents fitted per span: fewest keys, but three.js only
+                     (Blender drops the tangents; with --gltf-curves readers, the default, the glTF
+                     writer adds keys until Blender plays the same curve)
+  --gltf-curves keys writes the keys exactly as found (no keys added for the readers)
 
 The output format follows the extension of -o:
   .gltf / .glb   glTF 2.0: a node per joint under a Z-up -> Y-up root node, metres, one animation
@@ -44,8 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="largest joint-position error allowed on any frame, in millimetres (default 10)")
     parser.add_argument("--method", choices=("greedy", "optimal"), default="optimal",
                         help="key search (default optimal)")
-    parser.add_argument("--interp", choices=("slerp", "cubic"), default="cubic",
-                        help="interpolation between keys (default cubic)")
+    parser.add_argument("--interp", choices=("spline", "slerp", "cubic"), default="spline",
+                        help="interpolation between keys (default spline: Blender and three.js; "
+                             "cubic: three.js only)")
+    parser.add_argument("--gltf-curves", choices=("readers", "keys"), default="readers",
+                        help="glTF: add keys where a reader would stray from the keys' curve (readers, default) "
+                             "or write the keys as they are")
     parser.add_argument("-o", "--output", required=True, help="output file: .gltf, .glb, .json or .bvh")
     parser.add_argument("--report", help="write a JSON report of the reduction here")
     parser.add_argument("--contacts", choices=("auto", "none"), default="auto",
@@ -113,7 +122,7 @@ def run(args: argparse.Namespace) -> int:
         from mocap.io.gltf import save_gltf
 
         with atomic_path(out) as tmp:
-            save_gltf(keys, tmp, mesh=not args.no_mesh, name=Path(args.motion).stem)
+            save_gltf(keys, tmp, mesh=not args.no_mesh, name=Path(args.motion).stem, curves=args.gltf_curves)
         print(f"wrote {out} (glTF 2.0: Y up, metres; converted from the Z-up world at the root node)")
     elif ext == ".json":
         with atomic_path(out) as tmp:

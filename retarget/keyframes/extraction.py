@@ -68,7 +68,6 @@ from mocap.channels import (
     rate_tangents,
 )
 from mocap.errors import FormatError, SpecificationError
-from mocap.interpolation import check_interpolation
 from mocap.io.gltf_curves import NLERP_CHECKED
 from mocap.keyframes import Keyframes
 from mocap.kinematics import attached_point_positions, forward_kinematics
@@ -374,11 +373,14 @@ def uniform_keyframes(motion: Motion, n_keys: int, *, interpolation: str = "sler
 
     For cubic, ``tangents="resampled"`` takes them from the keys alone (central differences of the
     subsampled poses, what down-sampling and cubic playback give); ``"fitted"`` fits them to the
-    motion like :func:`extract_keyframes` does, so that only the choice of frames differs.
+    motion like :func:`extract_keyframes` does, so that only the choice of frames differs. For
+    ``"spline"`` the tangents are the spline's (there is nothing to choose).
     """
     if tangents not in ("resampled", "fitted"):
         raise SpecificationError(f"tangents must be 'resampled' or 'fitted', got {tangents!r}")
     fr = uniform_frames(motion.n_frames, n_keys)
+    if interpolation == "spline":
+        return spline_tangents(Keyframes.from_motion(motion, fr, interpolation="slerp"))
     if interpolation != "cubic" or tangents == "fitted" or fr.size < 2:
         return Keyframes.from_motion(motion, fr, interpolation=interpolation)
     sk = motion.skeleton
@@ -396,7 +398,7 @@ def uniform_baseline(motion: Motion, target_error: float, *, interpolation: str 
     smaller count it tried failing.
     """
     _check_motion(motion)
-    check_interpolation(interpolation)
+    _check_interpolation(interpolation, False)
     F = motion.n_frames
     if F <= 2:
         return UniformResult(F, 0.0, np.arange(F))
