@@ -21,13 +21,27 @@ __all__ = ["search_keys"]
 _PAIRS = 4096
 
 
-def _feasible(ev: SpanErrors, i: np.ndarray, j: np.ndarray) -> np.ndarray:
-    """``ev.feasible_edges`` in chunks of :data:`_PAIRS` spans; spans ``i → i+1`` are feasible without a test."""
+def _feasible(ev: SpanErrors, i: np.ndarray, j: np.ndarray, owner: np.ndarray | None = None) -> np.ndarray:
+    """Which spans ``i → j`` are feasible: screened at probe frames, survivors checked on every frame.
+
+    In chunks of :data:`_PAIRS` spans; spans ``i → i+1`` are feasible without a test. With ``owner``
+    (a group per span: the greedy search's segments) only the ends before the group's first screened
+    failure are checked in full, the others are reported infeasible: the greedy needs the first one.
+    """
     ok = j - i <= 1
     idx = np.flatnonzero(~ok)
     for s in range(0, idx.size, _PAIRS):
         sl = idx[s:s + _PAIRS]
-        ok[sl] = ev.feasible_edges(i[sl], j[sl])
+        ok[sl] = ev.screen_edges(i[sl], j[sl])
+    if owner is not None:
+        first = np.full(int(owner.max(initial=-1)) + 1, np.iinfo(np.int64).max)
+        np.minimum.at(first, owner[~ok], j[~ok])
+        beyond = ok & (j >= first[owner])
+        ok[beyond] = False
+    idx = np.flatnonzero(ok & (j - i > 1))
+    for s in range(0, idx.size, _PAIRS):
+        sl = idx[s:s + _PAIRS]
+        ok[sl] = ev.edge_errors(i[sl], j[sl]) <= 1.0
     return ok
 
 
@@ -59,7 +73,7 @@ def _greedy(ev: SpanErrors, forced: np.ndarray, max_span: int, block: int = 24) 
         limit = np.minimum(end[seg], cur[seg] + max_span)
         hi = np.minimum(limit, cur[seg] + window[seg])
         owner, j = _ranges(tested[seg] + 1, hi)
-        ok = _feasible(ev, cur[seg][owner], j)
+        ok = _feasible(ev, cur[seg][owner], j, owner)
         fail = np.full(seg.size, np.iinfo(np.int64).max)
         np.minimum.at(fail, owner[~ok], j[~ok])
         failed = fail < np.iinfo(np.int64).max
@@ -151,17 +165,21 @@ def _root_cone_limits(root_xyz: np.ndarray, a: int, b: int, tolerance: float, ma
     for the interior ``i+1 … m``, no span from ``i`` ending after ``m`` is feasible.
     """
     limits = np.full(b - a, b, dtype=np.int64)
-    for i in range(a, b - 1):
-        ks = np.arange(i + 1, min(b, i + max_span))  # interior frames of the longest span considered
-        if ks.size == 0:
-            continue
-        d = (root_xyz[ks] - root_xyz[i]) / (ks - i)[:, None, None]
-        r = tolerance / (ks - i)[:, None, None]
-        lo = np.maximum.accumulate(d - r, axis=0)
-        hi = np.minimum.accumulate(d + r, axis=0)
-        empty = np.any(lo > hi, axis=(1, 2))
-        if empty.any():
-            limits[i - a] = int(ks[int(np.argmax(empty))])
+    n = min(b - a - 1, max_span - 1)  # the most interior frames a span from the segment can have
+    if n < 1:
+        return limits
+    i = np.arange(a, b - 1)[:, None]  # (S, 1) starts; (S, n) their interior frames i+1 … i+n
+    step = np.arange(1, n + 1)[None, :]
+    ks = i + step
+    inside = ks < np.minimum(b, i + max_span)
+    x = root_xyz[np.minimum(ks, b)]  # (S, n, R, 3)
+    d = (x - root_xyz[i[:, 0]][:, None]) / step[..., None, None]
+    r = tolerance / step[..., None, None]
+    lo = np.maximum.accumulate(np.where(inside[..., None, None], d - r, -np.inf), axis=1)
+    hi = np.minimum.accumulate(np.where(inside[..., None, None], d + r, np.inf), axis=1)
+    empty = np.any(lo > hi, axis=(2, 3)) & inside
+    hit = empty.any(axis=1)
+    limits[:-1][hit] = ks[hit, np.argmax(empty[hit], axis=1)]
     return limits
 
 
@@ -177,30 +195,34 @@ def _root_cubic_limits(root_xyz: np.ndarray, rate: float, a: int, b: int, tolera
     weights ``w``) must hold; it is checked on frames spread at ¼, ½, ¾ and 1 of ``i+1 … m``.
     """
     limits = np.full(b - a, b, dtype=np.int64)
-    for i in range(a, b - 1):
-        m = np.arange(i + 5, min(b, i + max_span))  # last interior frame; needs 4 distinct interior frames
-        if m.size == 0:
-            continue
-        L = (m - i).astype(float)
-        ks = np.stack([i + np.maximum(np.rint(L * f).astype(np.int64), n + 1)
-                       for n, f in enumerate((0.25, 0.5, 0.75, 1.0))], axis=1)
-        ks = np.maximum.accumulate(ks, axis=1)
-        ks[:, 1:] = np.maximum(ks[:, 1:], ks[:, :-1] + 1)
-        ks = np.minimum(ks, m[:, None])
-        ok = np.all(np.diff(ks, axis=1) > 0, axis=1)
-        pts = np.concatenate([np.full((m.size, 1), i), ks], axis=1)  # (M, 5) frames
-        t = pts / rate
-        w = np.ones_like(t)
-        for p in range(5):
-            for q in range(5):
-                if p != q:
-                    w[:, p] /= (t[:, p] - t[:, q])
-        x = root_xyz[pts]  # (M, 5, R, 3)
-        dd = np.abs(np.einsum("mp,mprx->mrx", w, x))
-        bound = tolerance * np.abs(w[:, 1:]).sum(axis=1)
-        empty = ok & np.any(dd > bound[:, None, None] * (1 + 1e-9), axis=(1, 2))
-        if empty.any():
-            limits[i - a] = int(m[int(np.argmax(empty))])
+    starts = np.arange(a, b - 1)
+    # every (start i, last interior frame m) pair with i + 5 ≤ m < min(b, i + max_span), all starts at once
+    n = np.maximum(np.minimum(b, starts + max_span) - (starts + 5), 0)
+    if n.sum() == 0:
+        return limits
+    owner = np.repeat(np.arange(starts.size), n)
+    i = starts[owner]
+    m = i + 5 + (np.arange(int(n.sum())) - (np.cumsum(n) - n)[owner])
+    L = (m - i).astype(float)
+    ks = np.stack([i + np.maximum(np.rint(L * f).astype(np.int64), q + 1)
+                   for q, f in enumerate((0.25, 0.5, 0.75, 1.0))], axis=1)
+    ks = np.maximum.accumulate(ks, axis=1)
+    ks[:, 1:] = np.maximum(ks[:, 1:], ks[:, :-1] + 1)
+    ks = np.minimum(ks, m[:, None])
+    ok = np.all(np.diff(ks, axis=1) > 0, axis=1)
+    pts = np.concatenate([i[:, None], ks], axis=1)  # (M, 5) frames
+    t = pts / rate
+    w = np.ones_like(t)
+    for p in range(5):
+        for q in range(5):
+            if p != q:
+                w[:, p] /= (t[:, p] - t[:, q])
+    dd = np.abs(np.einsum("mp,mprx->mrx", w, root_xyz[pts]))
+    bound = tolerance * np.abs(w[:, 1:]).sum(axis=1)
+    empty = ok & np.any(dd > bound[:, None, None] * (1 + 1e-9), axis=(1, 2))
+    first = np.full(starts.size, b, dtype=np.int64)
+    np.minimum.at(first, owner[empty], m[empty])  # m grows with the pair index: the first empty one
+    limits[:-1] = first
     return limits
 
 

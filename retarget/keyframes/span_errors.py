@@ -211,7 +211,7 @@ class PoseSpanErrors(SpanErrors):
         self.kin = ChannelKinematics(sk, points)
         self.spans = _ChannelSpans(channels_from_q(lay, motion.q), span_rates(motion, lay, interpolation),
                                    motion.rate, interpolation)
-        self.ref = point_positions(sk, motion.q, points)
+        self.ref = self.kin.positions(self.spans.ch)  # (F, P, 3), the reference FK's to ~1e-12 m
         self.batch = max(256, int(_BATCH * 24 / max(sk.n_joints, 1)))
         self.nlerp = bool(nlerp) and interpolation == "slerp"
 
