@@ -1,27 +1,30 @@
-"""Key counts for the demo's walk when the 10 mm bound must hold in Blender and in three.js.
+"""Keys of the demo's walk per interpolation: key counts, the error as each glTF reader plays them, frames/s.
 
-For each way of keying the walk it prints the keys the extractor chose, the max joint/tip error
-against the dense motion as three.js plays the file (the keys' own interpolant) and as Blender plays
-it (CUBICSPLINE: the clamped C² spline through the values; LINEAR: nlerp — see
-:mod:`mocap.spline_tangents`), and the key frames :func:`mocap.io.gltf.save_gltf` writes so that both
-readers play the keys' curve within 0.01 mm (``curves="readers"``):
+The walk is the demo's chain run afresh (synthetic 8 s, 120 Hz capture → fit on ``human`` → low-pass →
+``transfer`` to ``game``; keys forced at the contacts the transfer planted, as ``retarget demo`` does),
+or a BVH file given on the command line (contacts detected). For each ``--interp`` of ``retarget
+keys`` at 10 mm it prints:
 
-* ``cubic``  — today's extractor: Hermite tangents fitted span by span (three.js only);
-* ``slerp``  — today's extractor: slerp keys (Blender nlerps them);
-* ``spline`` — a prototype of the extractor the readers need: pose keys whose curve is the clamped
-  C² spline through the key values (what both readers play), chosen by refinement (start from the
-  ends and the contact keys, add the worst frame of every span over the bound, repeat) and pruning
-  (drop each key whose removal keeps the bound);
-* ``linear`` — slerp keys refined until nlerp is within the bound too.
+* ``keys`` — the extractor's key count (optimal search for cubic and slerp, the spline's own search);
+* ``three.js mm`` — max joint/tip error against the dense motion as three.js plays the keys written as
+  found (``curves="keys"``: the file's tangents, slerp);
+* ``Blender mm`` — the same as Blender plays that file (CUBICSPLINE: the clamped C² spline through the
+  values, LINEAR: nlerp; :mod:`mocap.spline_tangents`, matched to Blender in tests/test_blender_gltf.py);
+* ``file frames`` — key frames :func:`mocap.io.gltf.save_gltf` writes by default (``curves="readers"``:
+  keys added until both readers play the keys' curve within 0.01 mm), and on the longest sampler;
+* ``frames/s`` — frames of the walk per second of the extraction (wall and CPU time of
+  ``extract_keyframes``, the search plus its final measurement), best of ``--repeat`` runs.
 
-    python bench/keyframes_readers.py [WALK.bvh]     (default: demo_out/walk_game.bvh, or a fresh walk)
+    python bench/keyframes_readers.py [WALK.bvh] [--repeat N]
 
 The LAST LINE is one JSON object.
 """
 
 from __future__ import annotations
 
+import argparse
 import json
+import os
 import sys
 import time
 from pathlib import Path
@@ -31,53 +34,34 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-from mocap.io import load
-from mocap.io.gltf import gltf_document
-from mocap.io.gltf_curves import NLERP_CHECKED
-from mocap.keyframes import Keyframes
-from mocap.spline_tangents import secant_tangents, spline_tangents
-from retarget.keyframes import extract_keyframes, keyframe_errors
+from mocap.io import load  # noqa: E402 (after the sys.path line)
+from mocap.io.gltf import gltf_document  # noqa: E402 (after the sys.path line)
+from mocap.keyframes import Keyframes  # noqa: E402 (after the sys.path line)
+from mocap.spline_tangents import secant_tangents, spline_tangents  # noqa: E402 (after the sys.path line)
+from retarget.contacts import contacts_per_foot  # noqa: E402 (after the sys.path line)
+from retarget.keyframes import extract_keyframes, keyframe_errors  # noqa: E402 (after the sys.path line)
 
 TOL = 0.010
+MODES = ("spline", "slerp", "cubic")
 
 
 def demo_walk(path: Path | None):
-    """The demo's walk on ``game``: the file given, demo_out's, or the demo's chain run afresh (8 s, 120 Hz)."""
-    for p in [path, ROOT / "demo_out" / "walk_game.bvh"]:
-        if p is not None and Path(p).exists():
-            return load(p), str(p)
+    """``(motion, contacts, source)``: the file given (contacts detected), else the demo's chain afresh."""
+    if path is not None:
+        return load(path), "auto", str(path)
     from mocap.rigs import load_rig
     from mocap.synth import CaptureSpec, MotionSpec, synthesize
     from retarget import pipeline
-    from retarget.smoothing import lowpass_motion
-    from retarget.transfer import transfer
 
     capture, _ = synthesize(CaptureSpec(motion=MotionSpec("walk", seconds=8.0, rate=120.0)), rng=0)
-    fit = lowpass_motion(pipeline.fit_capture(capture, load_rig("human")).motion, pipeline.LOWPASS_HZ)
-    return transfer(fit, "game").motion, "synthetic walk on game (demo chain)"
+    fit = pipeline.smooth_fit(pipeline.fit_capture(capture, load_rig("human")).motion)
+    tr = pipeline.transfer_motion(fit, "game")
+    return tr.motion, contacts_per_foot(tr.contacts, tr.contact_points), "synthetic walk on game (demo chain)"
 
 
-def frame_error(motion, keys: Keyframes) -> np.ndarray:
-    """(F,) metres: the worst joint or tip per frame."""
-    return keyframe_errors(motion, keys).max(axis=1)
-
-
-def refine(motion, frames: np.ndarray, play, *, forced: np.ndarray) -> np.ndarray:
-    """Add the worst frame of every span over the bound until none is; then drop keys that can go."""
-    frames = np.asarray(frames, dtype=np.int64)
-    while True:
-        err = frame_error(motion, play(frames))
-        if err.max() <= TOL:
-            break
-        span = np.clip(np.searchsorted(frames, np.arange(motion.n_frames), side="right") - 1, 0, frames.size - 2)
-        add = [np.flatnonzero(span == s)[np.argmax(err[span == s])] for s in np.unique(span[err > TOL])]
-        frames = np.union1d(frames, np.setdiff1d(add, frames))
-    keep = set(forced.tolist()) | {0, motion.n_frames - 1}
-    for f in sorted(set(frames.tolist()) - keep, key=lambda f: err[f]):
-        trial = frames[frames != f]
-        if frame_error(motion, play(trial)).max() <= TOL:
-            frames = trial
-    return frames
+def blender_curve(keys: Keyframes) -> Keyframes:
+    """What Blender plays for ``keys`` written as found: the spline through the values, or nlerp."""
+    return secant_tangents(keys) if keys.interpolation == "slerp" else spline_tangents(keys)
 
 
 def written_frames(keys: Keyframes) -> tuple[int, int]:
@@ -87,59 +71,44 @@ def written_frames(keys: Keyframes) -> tuple[int, int]:
                                                        for s in doc.animations[0].samplers)
 
 
-def main(argv: list[str]) -> int:
-    motion, source = demo_walk(Path(argv[0]) if argv else None)
-    print(f"{source}: {motion.n_frames} frames at {motion.rate:g} Hz, tolerance {TOL * 1e3:g} mm")
+def timed(motion, contacts, interp: str, repeat: int):
+    """The result and the best (wall, CPU) seconds of ``repeat`` extractions."""
+    best_wall, best_cpu, r = np.inf, np.inf, None
+    for _ in range(repeat):
+        w, c = time.perf_counter(), time.process_time()
+        r = extract_keyframes(motion, TOL, method="optimal", interpolation=interp, contacts=contacts)
+        best_wall = min(best_wall, time.perf_counter() - w)
+        best_cpu = min(best_cpu, time.process_time() - c)
+    return r, best_wall, best_cpu
+
+
+def main(argv=None) -> int:
+    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p.add_argument("walk", nargs="?", type=Path, help="a BVH motion (default: the demo's walk, made afresh)")
+    p.add_argument("--repeat", type=int, default=3, help="extractions per mode; the best time counts")
+    args = p.parse_args(argv)
+    motion, contacts, source = demo_walk(args.walk)
+    F = motion.n_frames
+    print(f"{source}: {F} frames at {motion.rate:g} Hz, tolerance {TOL * 1e3:g} mm, "
+          f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} CPUs")
+    print(f"{'interp':7s} {'keys':>5s} {'three.js mm':>12s} {'Blender mm':>11s} {'file frames':>12s} "
+          f"{'longest':>8s} {'frames/s':>9s} {'(CPU)':>7s}")
     rows = {}
-    t = time.perf_counter()
-    cubic = extract_keyframes(motion, TOL, interpolation="cubic")
-    t_cubic = time.perf_counter() - t
-    t = time.perf_counter()
-    slerp = extract_keyframes(motion, TOL, interpolation="slerp")
-    t_slerp = time.perf_counter() - t
-    forced = cubic.forced_frames
-
-    def spline_keys(fr):
-        return spline_tangents(Keyframes.from_motion(motion, fr, interpolation="slerp"))
-
-    def both_linear(fr):
-        """Slerp keys (three.js) and the nlerp Blender plays; marked so the glTF writer adds no keys."""
-        k = Keyframes.from_motion(motion, fr, interpolation="slerp", meta={NLERP_CHECKED: True})
-        return k, secant_tangents(k)
-
-    t = time.perf_counter()
-    sp_frames = refine(motion, np.union1d(forced, [0, motion.n_frames - 1]), spline_keys, forced=forced)
-    t_spline = time.perf_counter() - t
-
-    t = time.perf_counter()  # the error of a slerp key set: the worse of slerp (three.js) and nlerp (Blender)
-    lin = slerp.keys.frames
-    while True:
-        k, nl = both_linear(lin)
-        err = np.maximum(frame_error(motion, k), frame_error(motion, nl))
-        if err.max() <= TOL:
-            break
-        span = np.clip(np.searchsorted(lin, np.arange(motion.n_frames), side="right") - 1, 0, lin.size - 2)
-        lin = np.union1d(lin, [np.flatnonzero(span == s)[np.argmax(err[span == s])] for s in np.unique(span[err > TOL])])
-    t_linear = time.perf_counter() - t
-
-    cases = {
-        "cubic": (cubic.keys, cubic.keys, spline_tangents(cubic.keys), t_cubic),
-        "slerp": (slerp.keys, slerp.keys, secant_tangents(slerp.keys), t_slerp),
-        "spline": (spline_keys(sp_frames), spline_keys(sp_frames), spline_keys(sp_frames), t_spline),
-        "linear": (both_linear(lin)[0], both_linear(lin)[0], both_linear(lin)[1], t_slerp + t_linear),
-    }
-    print(f"{'keys':8s} {'keys':>5s} {'three.js mm':>12s} {'Blender mm':>11s} {'file frames':>12s} "
-          f"{'longest sampler':>16s} {'s':>6s}")
-    for name, (keys, three, blender, secs) in cases.items():
-        e3 = float(frame_error(motion, three).max() * 1e3)
-        eb = float(frame_error(motion, blender).max() * 1e3)
-        nf, longest = written_frames(keys)
-        rows[name] = {"keys": int(keys.n_keys), "three_js_max_mm": e3, "blender_max_mm": eb,
-                      "file_key_frames": int(nf), "longest_sampler": int(longest), "seconds": round(secs, 2)}
-        print(f"{name:8s} {keys.n_keys:5d} {e3:12.3f} {eb:11.3f} {nf:12d} {longest:16d} {secs:6.1f}")
-    print(json.dumps({"source": source, "frames": int(motion.n_frames), "tolerance_mm": TOL * 1e3, **rows}))
+    for interp in MODES:
+        r, wall, cpu = timed(motion, contacts, interp, args.repeat)
+        e3 = float(keyframe_errors(motion, r.keys).max() * 1e3)
+        eb = float(keyframe_errors(motion, blender_curve(r.keys)).max() * 1e3)
+        nf, longest = written_frames(r.keys)
+        rows[interp] = {"keys": int(r.n_keys), "greedy_keys": int(r.greedy_keys), "three_js_max_mm": round(e3, 4),
+                        "blender_max_mm": round(eb, 4), "file_key_frames": int(nf), "longest_sampler": int(longest),
+                        "seconds": round(wall, 4), "cpu_seconds": round(cpu, 4),
+                        "frames_per_second": round(F / wall, 1), "frames_per_cpu_second": round(F / cpu, 1)}
+        print(f"{interp:7s} {r.n_keys:5d} {e3:12.3f} {eb:11.3f} {nf:12d} {longest:8d} {F / wall:9.0f} {F / cpu:7.0f}")
+    print(json.dumps({"benchmark": "keyframes_readers", "source": source, "frames": int(F),
+                      "tolerance_mm": TOL * 1e3, "load_average": round(os.getloadavg()[0], 2),
+                      "cpus": os.cpu_count(), **rows}))
     return 0
 
 
 if __name__ == "__main__":
-    sys.exit(main(sys.argv[1:]))
+    sys.exit(main())

@@ -41,7 +41,13 @@ def hemisphere_signs(quats: np.ndarray) -> np.ndarray:
     """Signs ``(K, …, 1)`` putting consecutive quaternions ``(K, …, 4)`` in one hemisphere (as readers do)."""
     quats = np.asarray(quats, dtype=float)
     s = np.ones(quats.shape[:-1] + (1,))
-    for k in range(1, quats.shape[0]):
+    if quats.shape[0] < 2:
+        return s
+    d = np.sum(quats[1:] * quats[:-1], axis=-1, keepdims=True)
+    if np.all(d != 0.0):  # then each sign is the previous one times sign(d): a running product
+        s[1:] = np.cumprod(np.where(d < 0.0, -1.0, 1.0), axis=0)
+        return s
+    for k in range(1, quats.shape[0]):  # an exact zero resets the sign to +1
         flip = np.sum(quats[k - 1] * s[k - 1] * quats[k], axis=-1, keepdims=True) < 0.0
         s[k] = np.where(flip, -1.0, 1.0)
     return s

@@ -120,10 +120,16 @@ def transfer_motion(motion: Motion, target: str, *, source_rig: Rig | None = Non
     return transfer(motion, resolve_target(target), source_sites=sites)
 
 
-def keys_for_motion(motion: Motion, tolerance_mm: float = 10.0, *, contacts=None) -> KeyframeResult:
-    """Pose keyframes within ``tolerance_mm`` on every frame (optimal method); keys forced where the
-    ``(F, 2)`` foot ``contacts`` begin and end (detected when None)."""
-    return extract_keyframes(motion, tolerance_mm * 1e-3, method="optimal",
+#: Interpolation of the demo's and the batch's keys: the spline Blender and three.js both play.
+KEYS_INTERPOLATION = "spline"
+
+
+def keys_for_motion(motion: Motion, tolerance_mm: float = 10.0, *, contacts=None,
+                    interpolation: str = KEYS_INTERPOLATION) -> KeyframeResult:
+    """Pose keyframes within ``tolerance_mm`` on every frame; keys forced where the ``(F, 2)`` foot
+    ``contacts`` begin and end (detected when None). The default ``"spline"`` keys play within the bound
+    in Blender and three.js alike; ``"cubic"``/``"slerp"`` use the optimal search."""
+    return extract_keyframes(motion, tolerance_mm * 1e-3, method="optimal", interpolation=interpolation,
                              contacts="auto" if contacts is None else contacts)
 
 
