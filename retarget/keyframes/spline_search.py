@@ -38,6 +38,47 @@ WINDOW = 3
 _ROUNDS = 3
 
 
+def clamped_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Slopes ``(N, K, C)`` at the knots of the C² cubic splines with zero end slopes, batched.
+
+    ``t (N, K)`` increasing knot times (s), ``y (N, K, C)`` values; ``K ≥ 3``. Continuity of the second
+    derivative at each interior knot gives ``hᵢ mᵢ₋₁ + 2(hᵢ₋₁ + hᵢ) mᵢ + hᵢ₋₁ mᵢ₊₁ = 3(hᵢ δᵢ₋₁ + hᵢ₋₁ δᵢ)``
+    (``h`` the intervals to the left, ``δ`` the secants), a tridiagonal system solved for all N splines
+    at once by elimination (diagonally dominant: no pivoting). The same slopes as
+    ``scipy.interpolate.CubicSpline(bc_type="clamped")``.
+    """
+    h = np.diff(t, axis=1)  # (N, K-1)
+    delta = np.diff(y, axis=1) / h[..., None]  # (N, K-1, C)
+    sub = h[:, 1:]  # coefficient of m_{i-1}, i = 1 … K-2
+    sup = h[:, :-1]  # of m_{i+1}
+    diag = 2.0 * (h[:, :-1] + h[:, 1:])
+    rhs = 3.0 * (h[:, 1:, None] * delta[:, :-1] + h[:, :-1, None] * delta[:, 1:])
+    n = diag.shape[1]
+    c = np.empty_like(diag)
+    d = np.empty_like(rhs)
+    c[:, 0] = sup[:, 0] / diag[:, 0]
+    d[:, 0] = rhs[:, 0] / diag[:, 0, None]
+    for k in range(1, n):  # m_0 = m_{K-1} = 0 drop out of the first and last rows
+        den = diag[:, k] - sub[:, k] * c[:, k - 1]
+        c[:, k] = sup[:, k] / den
+        d[:, k] = (rhs[:, k] - sub[:, k, None] * d[:, k - 1]) / den[:, None]
+    m = np.zeros_like(y)
+    m[:, n] = d[:, n - 1]
+    for k in range(n - 2, -1, -1):
+        m[:, k + 1] = d[:, k] - c[:, k, None] * m[:, k + 2]
+    return m
+
+
+def _hermite_at(t: np.ndarray, y: np.ndarray, m: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    """The cubic Hermite through knots ``t (K,)``, values ``y (K, C)``, slopes ``m (K, C)`` at ``tq (N,)``."""
+    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
+    h = t[i + 1] - t[i]
+    u = ((tq - t[i]) / h)[:, None]
+    u2, u3 = u * u, u * u * u
+    return ((2 * u3 - 3 * u2 + 1) * y[i] + (u3 - 2 * u2 + u) * h[:, None] * m[i]
+            + (3 * u2 - 2 * u3) * y[i + 1] + (u3 - u2) * h[:, None] * m[i + 1])
+
+
 class SplinePlayer:
     """Plays key subsets of a dense motion as the clamped C² spline and measures the error.
 
@@ -61,6 +102,16 @@ class SplinePlayer:
         q = self.rot[keys]
         q = hemisphere_signs(q) * q
         return np.concatenate([q.reshape(keys.size, -1), self.trans[keys]], axis=1)
+
+    def _values_batch(self, keys: np.ndarray) -> np.ndarray:
+        """``(N, K, 4R + T)``: :meth:`_values` of each row of ``keys (N, K)``."""
+        q = self.rot[keys]  # (N, K, R, 4)
+        d = np.sum(q[:, 1:] * q[:, :-1], axis=-1, keepdims=True)
+        if np.any(d == 0.0):  # rare: the exact rule of hemisphere_signs
+            return np.stack([self._values(k) for k in keys])
+        s = np.ones(q.shape[:-1] + (1,))
+        s[:, 1:] = np.cumprod(np.where(d < 0.0, -1.0, 1.0), axis=1)
+        return np.concatenate([(s * q).reshape(keys.shape + (-1,)), self.trans[keys]], axis=-1)
 
     def _play(self, keys: np.ndarray, frames: np.ndarray) -> np.ndarray:
         """``(N, 4R + T)``: the spline through ``keys`` at ``frames`` (two keys: one cubic with flat ends)."""
@@ -91,11 +142,17 @@ class SplinePlayer:
         the spline through all the other keys (exact there; farther frames change little).
         """
         K = keys.size
+        cand = np.asarray(cand, dtype=np.int64)
+        keep = np.ones((cand.size, K), dtype=bool)
+        keep[np.arange(cand.size), cand] = False
+        sub_keys = np.broadcast_to(keys, (cand.size, K))[keep].reshape(cand.size, K - 1)
+        values = self._values_batch(sub_keys)  # (n, K-1, C)
+        slopes = clamped_slopes(self.times[sub_keys], values) if K - 1 >= 3 else np.zeros_like(values)
         played, frames, owner = [], [], []
         for n, c in enumerate(cand):
             lo, hi = keys[max(c - window, 0)], keys[min(c + window, K - 1)]
             fr = np.arange(lo, hi + 1)
-            played.append(self._play(np.delete(keys, c), fr))
+            played.append(_hermite_at(self.times[sub_keys[n]], values[n], slopes[n], self.times[fr]))
             frames.append(fr)
             owner.append(np.full(fr.size, n))
         fr_all = np.concatenate(frames)
