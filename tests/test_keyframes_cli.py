@@ -59,3 +59,26 @@ def test_bad_input_exits_2(tmp_path, capsys):
     assert main(["keys", str(BVH), "-o", str(tmp_path / "x.fbx")]) == 2
     assert "unknown output extension '.fbx'" in capsys.readouterr().err
     assert main(["keys", str(BVH), "--tolerance-mm", "0", "-o", str(tmp_path / "x.glb")]) == 2
+
+
+def test_default_spline_glb_is_written_as_found_and_cubic_keys_with_the_readers_flag(tmp_path, capsys):
+    """The default ``--interp spline`` keys need no key added for Blender; ``--gltf-curves keys`` keeps
+    fitted cubic keys as they are (three.js only), ``readers`` adds keys until Blender plays their curve."""
+    def written_key_frames(path):  # the GLB's JSON chunk: 12-byte header, chunk length and type, JSON
+        data = path.read_bytes()
+        n = int.from_bytes(data[12:16], "little")
+        return json.loads(data[20:20 + n])["asset"]["extras"]["written_key_frames"]
+
+    rep = tmp_path / "r.json"
+    out = tmp_path / "spline.glb"
+    assert main(["keys", str(BVH), "-o", str(out), "--report", str(rep), "--no-mesh"]) == 0
+    report = json.loads(rep.read_text())
+    assert report["interpolation"] == "spline" and report["max_error_mm"] <= 10.0 + 1e-6
+    written = {}
+    for curves in ("readers", "keys"):
+        path = tmp_path / f"cubic_{curves}.glb"
+        assert main(["keys", str(BVH), "--interp", "cubic", "--gltf-curves", curves, "-o", str(path),
+                     "--no-mesh"]) == 0
+        written[curves] = written_key_frames(path)
+    assert written_key_frames(out) == report["keys"]
+    assert written["keys"] < written["readers"]
