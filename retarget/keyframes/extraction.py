@@ -80,6 +80,7 @@ from retarget.keyframes.span_errors import (
     PoseSpanErrors,
     keyframe_errors,
     measurement_points,
+    point_positions,
     span_rates,
 )
 from retarget.keyframes.spline_search import spline_key_frames
@@ -209,9 +210,12 @@ def _keys(motion: Motion, frames: np.ndarray, interpolation: str, jf) -> Keyfram
 
 def _measured_errors(motion: Motion, keys: Keyframes, tips: bool) -> np.ndarray:
     """``(F, P)`` metres, independently of the search; slerp pose keys: the worse of slerp and nlerp."""
-    err = keyframe_errors(motion, keys, tips=tips)
+    pts = measurement_points(motion.skeleton, tips=tips)
+    ref = point_positions(motion.skeleton, motion.q, pts)  # once for both readers
+    err = np.linalg.norm(point_positions(motion.skeleton, keys.reconstruct(), pts) - ref, axis=-1)
     if keys.meta.get(NLERP_CHECKED):
-        err = np.maximum(err, keyframe_errors(motion, secant_tangents(keys), tips=tips))
+        nlerp = point_positions(motion.skeleton, secant_tangents(keys).reconstruct(), pts)
+        err = np.maximum(err, np.linalg.norm(nlerp - ref, axis=-1))
     return err
 
 

@@ -96,16 +96,19 @@ class SpanErrors(abc.ABC):
         return self.spans.edge_tangents(i, j)
 
     @abc.abstractmethod
-    def _frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, tangents) -> np.ndarray:
-        """Error (m) of frame ``k`` inside span ``i → j`` interpolated with ``tangents``."""
+    def _frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, tangents,
+                      screen: bool = False) -> np.ndarray:
+        """Error (m) of frame ``k`` inside span ``i → j`` interpolated with ``tangents``.
+
+        ``screen``: a cheaper value that is still a lower bound (used only to reject spans)."""
 
     def frame_errors(self, i: np.ndarray, j: np.ndarray, k: np.ndarray, ctx=None,
-                     edge: np.ndarray | None = None) -> np.ndarray:
+                     edge: np.ndarray | None = None, screen: bool = False) -> np.ndarray:
         out = np.empty(k.size)
         for s in range(0, k.size, self.batch):
             sl = slice(s, s + self.batch)
             tg = None if ctx is None else (ctx[0].take(edge[sl]), ctx[1].take(edge[sl]))
-            out[sl] = self._frame_errors(i[sl], j[sl], k[sl], tg)
+            out[sl] = self._frame_errors(i[sl], j[sl], k[sl], tg, screen)
         return out
 
     def edge_errors(self, i, j, ctx=None) -> np.ndarray:
@@ -138,7 +141,7 @@ class SpanErrors(abc.ABC):
             if idx.size == 0:
                 break
             k = i[idx] + np.clip(np.rint(p * span[idx]).astype(np.int64), 1, span[idx] - 1)
-            e = self.frame_errors(i[idx], j[idx], k, ctx, idx)
+            e = self.frame_errors(i[idx], j[idx], k, ctx, idx, screen=True)
             alive[idx[e > 1.0]] = False
         return alive
 
@@ -215,16 +218,17 @@ class PoseSpanErrors(SpanErrors):
         self.batch = max(256, int(_BATCH * 24 / max(sk.n_joints, 1)))
         self.nlerp = bool(nlerp) and interpolation == "slerp"
 
-    def _frame_errors(self, i, j, k, tangents):
+    def _frame_errors(self, i, j, k, tangents, screen=False):
         ch = self.spans(i, j, k, tangents)
         ref = self.ref[k]
-        if self.nlerp:  # the worse of slerp (three.js) and nlerp (Blender), in one evaluation
+        nlerp = self.nlerp and not screen  # slerp's error alone is a lower bound: enough to reject
+        if nlerp:  # the worse of slerp (three.js) and nlerp (Blender), in one evaluation
             nl = self.spans.nlerp(i, j, k)
             ch = Channels(np.concatenate([ch.rot, nl.rot]), np.concatenate([ch.trans, nl.trans]))
             ref = np.concatenate([ref, ref])
         pos = self.kin.positions(ch)
         err = np.sqrt(np.sum((pos - ref) ** 2, axis=-1)).max(axis=-1)
-        if self.nlerp:
+        if nlerp:
             err = np.maximum(err[:k.size], err[k.size:])
         return err / self.tolerance
 
@@ -257,7 +261,7 @@ class JointSpanErrors(SpanErrors):
             quat = quaternion_multiply(quat, ch.rot[:, m])
         return quat
 
-    def _frame_errors(self, i, j, k, tangents):
+    def _frame_errors(self, i, j, k, tangents, screen=False):
         ch = self.spans(i, j, k, tangents)
         err = np.zeros(k.size)
         quat = self._quat(ch)
