@@ -23,6 +23,8 @@ the reduction does not make the feet slide.
                      (Blender drops the tangents; with --gltf-curves readers, the default, the glTF
                      writer adds keys until Blender plays the same curve)
   --gltf-curves keys writes the keys exactly as found (no keys added for the readers)
+--method applies to slerp and cubic; spline keys have their own search (pose keys: --per-joint needs
+--interp slerp or cubic).
 
 The output format follows the extension of -o:
   .gltf / .glb   glTF 2.0: a node per joint under a Z-up -> Y-up root node, metres, one animation
