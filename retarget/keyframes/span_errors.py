@@ -129,20 +129,25 @@ class SpanErrors(abc.ABC):
         np.maximum.at(out, edge, e)
         return out
 
-    def screen_edges(self, i, j, *, probes=(0.5, 0.25, 0.75, 0.125, 0.375, 0.625, 0.875)) -> np.ndarray:
-        """Mask of the spans ``i[e] → j[e]`` not yet refuted at the probe fractions (a cheap first pass)."""
+    def screen_edges(self, i, j, *, probes=((0.5,), (0.25, 0.75), (0.125, 0.375, 0.625, 0.875))) -> np.ndarray:
+        """Mask of the spans ``i[e] → j[e]`` not yet refuted at the probe fractions (a cheap first pass).
+
+        ``probes`` in rounds: the spans still alive are evaluated at all the fractions of a round in one
+        call (the cost of a call, not of a frame, is what a round saves)."""
         j = np.asarray(j, dtype=np.int64)
         i = np.broadcast_to(np.asarray(i, dtype=np.int64), j.shape)
         ctx = self.edge_context(i, j)
         alive = np.ones(j.size, dtype=bool)
         span = j - i
-        for p in probes:
+        for fractions in probes:
             idx = np.flatnonzero(alive & (span >= 2))
             if idx.size == 0:
                 break
-            k = i[idx] + np.clip(np.rint(p * span[idx]).astype(np.int64), 1, span[idx] - 1)
-            e = self.frame_errors(i[idx], j[idx], k, ctx, idx, screen=True)
-            alive[idx[e > 1.0]] = False
+            rows = np.tile(idx, len(fractions))
+            p = np.repeat(np.asarray(fractions, dtype=float), idx.size)
+            k = i[rows] + np.clip(np.rint(p * span[rows]).astype(np.int64), 1, span[rows] - 1)
+            e = self.frame_errors(i[rows], j[rows], k, ctx, rows, screen=True)
+            alive[rows[e > 1.0]] = False
         return alive
 
     def feasible_edges(self, i, j) -> np.ndarray:
