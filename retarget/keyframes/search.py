@@ -30,18 +30,21 @@ def _feasible(ev: SpanErrors, i: np.ndarray, j: np.ndarray, owner: np.ndarray | 
     """
     ok = j - i <= 1
     idx = np.flatnonzero(~ok)
+    chunks = []
     for s in range(0, idx.size, _PAIRS):
         sl = idx[s:s + _PAIRS]
-        ok[sl] = ev.screen_edges(i[sl], j[sl])
+        ctx = ev.edge_context(i[sl], j[sl])  # cubic tangents: fitted once for the screen and the full check
+        ok[sl] = ev.screen_edges(i[sl], j[sl], ctx=ctx)
+        chunks.append((sl, ctx))
     if owner is not None:
         first = np.full(int(owner.max(initial=-1)) + 1, np.iinfo(np.int64).max)
         np.minimum.at(first, owner[~ok], j[~ok])
-        beyond = ok & (j >= first[owner])
-        ok[beyond] = False
-    idx = np.flatnonzero(ok & (j - i > 1))
-    for s in range(0, idx.size, _PAIRS):
-        sl = idx[s:s + _PAIRS]
-        ok[sl] = ev.edge_errors(i[sl], j[sl]) <= 1.0
+        ok[ok & (j >= first[owner])] = False
+    for sl, ctx in chunks:
+        sub = np.flatnonzero(ok[sl])
+        if sub.size:
+            sub_ctx = None if ctx is None else (ctx[0].take(sub), ctx[1].take(sub))
+            ok[sl[sub]] = ev.edge_errors(i[sl[sub]], j[sl[sub]], sub_ctx) <= 1.0
     return ok
 
 

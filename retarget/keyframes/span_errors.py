@@ -129,14 +129,17 @@ class SpanErrors(abc.ABC):
         np.maximum.at(out, edge, e)
         return out
 
-    def screen_edges(self, i, j, *, probes=((0.5,), (0.25, 0.75), (0.125, 0.375, 0.625, 0.875))) -> np.ndarray:
+    def screen_edges(self, i, j, *, probes=((0.5,), (0.25, 0.75), (0.125, 0.375, 0.625, 0.875)),
+                     ctx=None) -> np.ndarray:
         """Mask of the spans ``i[e] → j[e]`` not yet refuted at the probe fractions (a cheap first pass).
 
         ``probes`` in rounds: the spans still alive are evaluated at all the fractions of a round in one
-        call (the cost of a call, not of a frame, is what a round saves)."""
+        call (the cost of a call, not of a frame, is what a round saves). ``ctx``: :meth:`edge_context`
+        of these spans if already made."""
         j = np.asarray(j, dtype=np.int64)
         i = np.broadcast_to(np.asarray(i, dtype=np.int64), j.shape)
-        ctx = self.edge_context(i, j)
+        if ctx is None:
+            ctx = self.edge_context(i, j)
         alive = np.ones(j.size, dtype=bool)
         span = j - i
         for fractions in probes:
