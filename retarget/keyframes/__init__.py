@@ -3,10 +3,13 @@
 - :mod:`~retarget.keyframes.extraction` — :func:`extract_keyframes` (greedy or optimal, pose or
   per-joint keys, keys forced at foot contacts), the uniform baseline, keyframe JSON files;
 - :mod:`~retarget.keyframes.span_errors` — the measured points and the errors a span leaves;
-- :mod:`~retarget.keyframes.search` — the greedy and optimal searches on one segment.
+- :mod:`~retarget.keyframes.search` — the greedy and optimal searches, every segment at once;
+- :mod:`~retarget.keyframes.spline_search` — keys for the clamped C² spline Blender and three.js play;
+- :mod:`~retarget.keyframes.channel_kinematics` — point positions from channels, batched (the inner loop).
 """
 
 from retarget.keyframes.extraction import (
+    INTERPOLATIONS,
     METHODS,
     KeyframeResult,
     UniformResult,
@@ -24,6 +27,7 @@ from retarget.keyframes.span_errors import (
 )
 
 __all__ = [
+    "INTERPOLATIONS",
     "METHODS",
     "KeyframeResult",
     "UniformResult",
