@@ -1,0 +1,230 @@
+"""Key frames for the curve Blender and three.js both play: the clamped C² spline through the key values.
+
+The ``spline`` interpolation (:mod:`mocap.spline_tangents`) has no free tangents: every key's slope
+comes from all the keys, so a span's error depends on its neighbours and the span searches of
+:mod:`retarget.keyframes.search` (which take spans as independent) do not apply. The influence of a
+key on the spline decays by a factor ``2 − √3 ≈ 0.27`` per key away from it, which makes a local
+search sound enough to be cheap, and a final measurement of the whole clip makes it exact:
+
+1. **refine** — from the forced keys (segment ends, contacts, ``max_span`` splits), play the spline
+   over every frame and add, in every span with a frame over the bound, its worst frame; repeat until
+   no frame is over (each round one evaluation of all frames);
+2. **prune** — in rounds: for every key that is not forced, play the spline without it over the
+   frames of the ``window`` keys on each side (one batched evaluation for all candidates); drop the
+   candidates that stay within the bound, lowest error first, at most one per ``2·window + 1``
+   consecutive keys so that two removals do not interact; repeat while a round drops a key;
+3. **measure** every frame; if a frame is over (a removal's effect beyond its window), refine again
+   from there and prune once more; after the last round only refinement, which ends valid.
+
+Each evaluation is linear in the frames it covers; the rounds do not grow with the clip, so the cost
+is near-linear in frames at a fixed tolerance.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.interpolate import CubicSpline
+
+from mocap.channels import Channels, channel_layout, channels_from_q
+from mocap.motion import Motion
+from mocap.spline_tangents import hemisphere_signs
+from retarget.keyframes.channel_kinematics import ChannelKinematics
+
+__all__ = ["SplinePlayer", "spline_key_frames"]
+
+#: Keys on each side of a removed key whose frames are re-measured when it is tried.
+WINDOW = 3
+#: Refine–prune rounds before the search only refines.
+_ROUNDS = 3
+
+
+def clamped_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
+    """Slopes ``(N, K, C)`` at the knots of the C² cubic splines with zero end slopes, batched.
+
+    ``t (N, K)`` increasing knot times (s), ``y (N, K, C)`` values; ``K ≥ 3``. Continuity of the second
+    derivative at each interior knot gives ``hᵢ mᵢ₋₁ + 2(hᵢ₋₁ + hᵢ) mᵢ + hᵢ₋₁ mᵢ₊₁ = 3(hᵢ δᵢ₋₁ + hᵢ₋₁ δᵢ)``
+    (``h`` the intervals to the left, ``δ`` the secants), a tridiagonal system solved for all N splines
+    at once by elimination (diagonally dominant: no pivoting). The same slopes as
+    ``scipy.interpolate.CubicSpline(bc_type="clamped")``.
+    """
+    h = np.diff(t, axis=1)  # (N, K-1)
+    delta = np.diff(y, axis=1) / h[..., None]  # (N, K-1, C)
+    sub = h[:, 1:]  # coefficient of m_{i-1}, i = 1 … K-2
+    sup = h[:, :-1]  # of m_{i+1}
+    diag = 2.0 * (h[:, :-1] + h[:, 1:])
+    rhs = 3.0 * (h[:, 1:, None] * delta[:, :-1] + h[:, :-1, None] * delta[:, 1:])
+    n = diag.shape[1]
+    c = np.empty_like(diag)
+    d = np.empty_like(rhs)
+    c[:, 0] = sup[:, 0] / diag[:, 0]
+    d[:, 0] = rhs[:, 0] / diag[:, 0, None]
+    for k in range(1, n):  # m_0 = m_{K-1} = 0 drop out of the first and last rows
+        den = diag[:, k] - sub[:, k] * c[:, k - 1]
+        c[:, k] = sup[:, k] / den
+        d[:, k] = (rhs[:, k] - sub[:, k, None] * d[:, k - 1]) / den[:, None]
+    m = np.zeros_like(y)
+    m[:, n] = d[:, n - 1]
+    for k in range(n - 2, -1, -1):
+        m[:, k + 1] = d[:, k] - c[:, k, None] * m[:, k + 2]
+    return m
+
+
+def _hermite_at(t: np.ndarray, y: np.ndarray, m: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    """The cubic Hermite through knots ``t (K,)``, values ``y (K, C)``, slopes ``m (K, C)`` at ``tq (N,)``."""
+    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
+    h = t[i + 1] - t[i]
+    u = ((tq - t[i]) / h)[:, None]
+    u2, u3 = u * u, u * u * u
+    return ((2 * u3 - 3 * u2 + 1) * y[i] + (u3 - 2 * u2 + u) * h[:, None] * m[i]
+            + (3 * u2 - 2 * u3) * y[i + 1] + (u3 - u2) * h[:, None] * m[i + 1])
+
+
+class SplinePlayer:
+    """Plays key subsets of a dense motion as the clamped C² spline and measures the error.
+
+    ``motion`` (F frames), ``points`` as :func:`~retarget.keyframes.span_errors.measurement_points`,
+    ``tolerance`` metres. Errors are normalised (error / tolerance; ≤ 1 is within the bound).
+    """
+
+    def __init__(self, motion: Motion, points: tuple[np.ndarray, np.ndarray], tolerance: float):
+        lay = channel_layout(motion.skeleton)
+        ch = channels_from_q(lay, motion.q)
+        self.n_rot = lay.n_rot
+        self.rot = ch.rot  # (F, R, 4)
+        self.trans = ch.trans  # (F, T)
+        self.times = np.arange(motion.n_frames) / motion.rate
+        self.kin = ChannelKinematics(motion.skeleton, points)
+        self.ref = self.kin.positions(ch)  # (F, P, 3)
+        self.tolerance = float(tolerance)
+
+    def _values(self, keys: np.ndarray) -> np.ndarray:
+        """``(K, 4R + T)``: key values, quaternions in the readers' hemisphere order."""
+        q = self.rot[keys]
+        q = hemisphere_signs(q) * q
+        return np.concatenate([q.reshape(keys.size, -1), self.trans[keys]], axis=1)
+
+    def _values_batch(self, keys: np.ndarray) -> np.ndarray:
+        """``(N, K, 4R + T)``: :meth:`_values` of each row of ``keys (N, K)``."""
+        q = self.rot[keys]  # (N, K, R, 4)
+        d = np.sum(q[:, 1:] * q[:, :-1], axis=-1, keepdims=True)
+        if np.any(d == 0.0):  # rare: the exact rule of hemisphere_signs
+            return np.stack([self._values(k) for k in keys])
+        s = np.ones(q.shape[:-1] + (1,))
+        s[:, 1:] = np.cumprod(np.where(d < 0.0, -1.0, 1.0), axis=1)
+        return np.concatenate([(s * q).reshape(keys.shape + (-1,)), self.trans[keys]], axis=-1)
+
+    def _play(self, keys: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        """``(N, 4R + T)``: the spline through ``keys`` at ``frames`` (two keys: one cubic with flat ends)."""
+        v = self._values(keys)
+        tk = self.times[keys]
+        t = self.times[frames]
+        if keys.size >= 3:
+            return CubicSpline(tk, v, axis=0, bc_type="clamped")(t)
+        u = ((t - tk[0]) / (tk[1] - tk[0]))[:, None]
+        return v[0] + (3 * u ** 2 - 2 * u ** 3) * (v[1] - v[0])
+
+    def _errors(self, played: np.ndarray, frames: np.ndarray) -> np.ndarray:
+        R = self.n_rot
+        rot = played[:, :4 * R].reshape(-1, R, 4)
+        rot = rot / np.linalg.norm(rot, axis=-1, keepdims=True)
+        pos = self.kin.positions(Channels(rot, played[:, 4 * R:]))
+        return np.sqrt(np.sum((pos - self.ref[frames]) ** 2, axis=-1)).max(axis=-1) / self.tolerance
+
+    def frame_errors(self, keys: np.ndarray) -> np.ndarray:
+        """``(F,)`` normalised error of every frame with the spline through ``keys``."""
+        frames = np.arange(self.times.size)
+        return self._errors(self._play(keys, frames), frames)
+
+    def removal_errors(self, keys: np.ndarray, cand: np.ndarray, window: int = WINDOW) -> np.ndarray:
+        """``(n,)``: the worst normalised error near key ``keys[cand[n]]`` once it is removed.
+
+        Measured on the frames from the key ``window`` keys before to the one ``window`` after, with
+        the spline through all the other keys (exact there; farther frames change little).
+        """
+        K = keys.size
+        cand = np.asarray(cand, dtype=np.int64)
+        keep = np.ones((cand.size, K), dtype=bool)
+        keep[np.arange(cand.size), cand] = False
+        sub_keys = np.broadcast_to(keys, (cand.size, K))[keep].reshape(cand.size, K - 1)
+        values = self._values_batch(sub_keys)  # (n, K-1, C)
+        slopes = clamped_slopes(self.times[sub_keys], values) if K - 1 >= 3 else np.zeros_like(values)
+        played, frames, owner = [], [], []
+        for n, c in enumerate(cand):
+            lo, hi = keys[max(c - window, 0)], keys[min(c + window, K - 1)]
+            fr = np.arange(lo, hi + 1)
+            played.append(_hermite_at(self.times[sub_keys[n]], values[n], slopes[n], self.times[fr]))
+            frames.append(fr)
+            owner.append(np.full(fr.size, n))
+        fr_all = np.concatenate(frames)
+        err = self._errors(np.concatenate(played), fr_all)
+        out = np.zeros(len(cand))
+        np.maximum.at(out, np.concatenate(owner), err)
+        return out
+
+
+def _refine(player: SplinePlayer, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Add the worst frame of every span over the bound until none is: ``(keys, frame errors)``."""
+    while True:
+        err = player.frame_errors(keys)
+        bad = err > 1.0
+        if not bad.any():
+            return keys, err
+        span = np.clip(np.searchsorted(keys, np.arange(err.size), side="right") - 1, 0, keys.size - 2)
+        spans = np.unique(span[bad])
+        worst = np.full(keys.size, -1, dtype=np.int64)
+        order = np.lexsort((err, span))  # by span, worst last
+        worst[span[order]] = order
+        add = np.setdiff1d(worst[spans], keys)
+        if add.size == 0:  # the worst frames are keys already: float noise only
+            return keys, err
+        keys = np.union1d(keys, add)
+
+
+def _prune(player: SplinePlayer, keys: np.ndarray, forced: np.ndarray, max_span: int,
+           window: int = WINDOW) -> np.ndarray:
+    """Drop keys while the spline stays within the bound near them (rounds of independent removals)."""
+    while True:
+        free = np.flatnonzero(~np.isin(keys, forced))
+        if free.size == 0:
+            return keys
+        gap = keys[np.minimum(free + 1, keys.size - 1)] - keys[np.maximum(free - 1, 0)]
+        free = free[gap <= max_span]
+        if free.size == 0:
+            return keys
+        err = player.removal_errors(keys, free, window)
+        taken = np.zeros(keys.size, dtype=bool)
+        drop = []
+        for n in np.argsort(err, kind="stable"):
+            if err[n] > 1.0:
+                break
+            c = free[n]
+            if taken[max(c - 2 * window, 0):c + 2 * window + 1].any():
+                continue
+            taken[c] = True
+            drop.append(c)
+        if not drop:
+            return keys
+        keys = np.delete(keys, drop)
+
+
+def spline_key_frames(motion: Motion, tolerance: float, forced: np.ndarray, max_span: int,
+                      points: tuple[np.ndarray, np.ndarray]) -> np.ndarray:
+    """Key frames ``(K,)`` whose clamped C² spline keeps every measured point within ``tolerance`` metres.
+
+    ``forced (n,)`` frames that must be keys (the first and the last among them); ``max_span`` frames
+    the longest span allowed.
+    """
+    F = motion.n_frames
+    forced = np.unique(np.asarray(forced, dtype=np.int64))
+    splits = [np.arange(a, b, max_span) for a, b in zip(forced[:-1], forced[1:])]
+    keys = np.unique(np.concatenate([forced, *splits])) if splits else forced
+    if F <= 2:
+        return np.arange(F)
+    player = SplinePlayer(motion, points, tolerance)
+    for _ in range(_ROUNDS):
+        keys, err = _refine(player, keys)
+        keys = _prune(player, keys, forced, max_span)
+        err = player.frame_errors(keys)
+        if err.max() <= 1.0:
+            return keys
+    return _refine(player, keys)[0]
