@@ -22,9 +22,10 @@ import numpy as np
 
 from mocap.errors import SpecificationError
 from mocap.markers import MarkerSet
+from mocap.skeleton import Skeleton
 
 __all__ = ["CFLAGS", "CODE_VERSION", "CompiledFunctions", "cache_dir", "compile_functions", "find_compiler",
-           "structure_key"]
+           "skeleton_structure_key", "structure_key"]
 
 #: Bumped whenever the generated functions change meaning, so stale cached libraries are not used.
 CODE_VERSION = "ik-7"
@@ -38,7 +39,12 @@ CFLAGS = ("-O1", "-fPIC", "-shared")
 
 def structure_key(marker_set: MarkerSet, *extra: str) -> str:
     """Hash of everything the generated code depends on (not the offsets, which are inputs)."""
-    sk = marker_set.skeleton
+    return skeleton_structure_key(marker_set.skeleton, [int(j) for j in marker_set.joints], *extra)
+
+
+def skeleton_structure_key(sk: Skeleton, points: list[int], *extra: str) -> str:
+    """Hash of a skeleton's structure (topology, DOF kinds and axes, rest rotations) and the joints
+    that ``points`` (markers, contact points) ride on, with ``extra`` strings naming the functions."""
     desc = {
         "version": CODE_VERSION,
         "casadi": ca.__version__,
@@ -47,7 +53,7 @@ def structure_key(marker_set: MarkerSet, *extra: str) -> str:
         "rest": np.round(sk.rest_rotations, 15).tolist(),
         "dofs": [[int(sk.dof_joint[i]), bool(sk.dof_is_rotation[i]), [float(v) for v in sk.dof_axis[i]]]
                  for i in range(sk.n_dofs)],
-        "markers": [int(j) for j in marker_set.joints],
+        "markers": [int(j) for j in points],
         "extra": list(extra),
     }
     return hashlib.sha256(json.dumps(desc, sort_keys=True).encode()).hexdigest()[:20]

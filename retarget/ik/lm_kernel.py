@@ -13,7 +13,7 @@ from retarget.ik import codegen, symbolic
 from retarget.ik.options import IKOptions
 from retarget.ik.status import CONVERGED, MAX_ITERATIONS, STALLED
 
-__all__ = ["LMKernel", "lm_functions"]
+__all__ = ["LMKernel", "Slot", "lm_functions", "lm_minimise"]
 
 
 _FUNCTION_CACHE: dict[tuple, codegen.CompiledFunctions] = {}
@@ -33,7 +33,7 @@ def lm_functions(marker_set: MarkerSet, options: IKOptions, log) -> codegen.Comp
     return _FUNCTION_CACHE[cache_key]
 
 
-class _Slot:
+class Slot:
     """One point of the LM iteration: its pose ``q`` and what ``ik_step`` computed there."""
 
     def __init__(self, D: int):
@@ -91,7 +91,7 @@ class LMKernel:
 
         common = [self.targets, self.weights, self.q_prev, self.damping, self.loss, self.scale]
         geometry = [self.joint_offsets, self.marker_offsets]
-        self._slots = (_Slot(D), _Slot(D))
+        self._slots = (Slot(D), Slot(D))
         for slot in self._slots:
             slot.step = bind(step, [slot.q, *common, self.mu, self.lower, self.upper, *geometry],
                              [slot.cost, slot.q_trial, slot.predicted, slot.gradient_norm, slot.decrement,
@@ -106,50 +106,63 @@ class LMKernel:
     def run(self) -> tuple[int, int]:
         """Minimise from ``self.q`` (the start) in place; returns ``(iterations, status)``."""
         o = self.options
-        mu = self.mu
         cur, nxt = self._slots
         cur.q[:] = self.q
-        mu[0] = self.mu0
-        nu = 2.0
-        status = MAX_ITERATIONS
-        floor = o.abs_tolerance * float(self.weights.sum())
-        rel, step_tol, max_it = o.rel_tolerance, o.step_tolerance, o.max_iterations
-        cur.step()
-        it = 1
-        while True:
-            f = cur.cost[0]
-            enough = max(rel * f, floor)
-            if cur.gradient_norm[0] <= 1e-15 or 0.5 * cur.decrement[0] <= enough:
+        done, it, status = lm_minimise(cur, nxt, self.mu, self.mu0, rel=o.rel_tolerance,
+                                       floor=o.abs_tolerance * float(self.weights.sum()),
+                                       step_tol=o.step_tolerance, max_it=o.max_iterations)
+        self.q[:] = done.q
+        return it, status
+
+
+def lm_minimise(cur: Slot, nxt: Slot, mu: np.ndarray, mu0: float, *, rel: float, floor: float,
+                step_tol: float, max_it: int) -> tuple[Slot, int, int]:
+    """The bounded Levenberg–Marquardt loop over two slots whose ``step`` evaluates a compiled
+    ``*_step`` function (cost, clipped trial point, predicted decrease, projected gradient, decrement,
+    step size) at the slot's ``q``; ``mu`` is the bound one-element damping array.
+
+    Starts from ``cur.q``; stops when the model predicts a decrease below ``max(rel · cost, floor)``,
+    an accepted step moves no variable by more than ``step_tol``, μ runs away (stalled) or after
+    ``max_it`` evaluations. Returns ``(slot holding the solution, iterations, status)``.
+    """
+    mu[0] = mu0
+    nu = 2.0
+    status = MAX_ITERATIONS
+    cur.step()
+    it = 1
+    while True:
+        f = cur.cost[0]
+        enough = max(rel * f, floor)
+        if cur.gradient_norm[0] <= 1e-15 or 0.5 * cur.decrement[0] <= enough:
+            status = CONVERGED
+            break
+        if it >= max_it:
+            break
+        predicted = cur.predicted[0]
+        if predicted > 0.0:
+            nxt.q[:] = cur.q_trial
+            nxt.step()  # the cost at the trial point, and the step from there
+            it += 1
+            decrease = f - nxt.cost[0]
+        else:  # the clip into the bounds spoilt the step: shorten it
+            decrease = -1.0
+        if decrease >= 0.0:
+            cur, nxt = nxt, cur  # (nxt now holds the step just taken)
+            if nxt.step_norm[0] <= step_tol or decrease <= enough:
                 status = CONVERGED
+                break
+            # Nielsen's update: shrink μ when the model predicted the decrease well, grow it when not
+            rho = decrease / predicted
+            mu[0] = max(mu[0] * max(1 / 3, 1 - (2 * rho - 1) ** 3), 1e-9)
+            nu = 2.0
+        else:
+            mu[0] *= nu
+            nu *= 2.0
+            if mu[0] > 1e10:
+                status = STALLED
                 break
             if it >= max_it:
                 break
-            predicted = cur.predicted[0]
-            if predicted > 0.0:
-                nxt.q[:] = cur.q_trial
-                nxt.step()  # the cost at the trial point, and the step from there
-                it += 1
-                decrease = f - nxt.cost[0]
-            else:  # the clip into the bounds spoilt the step: shorten it
-                decrease = -1.0
-            if decrease >= 0.0:
-                cur, nxt = nxt, cur  # (nxt now holds the step just taken)
-                if nxt.step_norm[0] <= step_tol or decrease <= enough:
-                    status = CONVERGED
-                    break
-                # Nielsen's update: shrink μ when the model predicted the decrease well, grow it when not
-                rho = decrease / predicted
-                mu[0] = max(mu[0] * max(1 / 3, 1 - (2 * rho - 1) ** 3), 1e-9)
-                nu = 2.0
-            else:
-                mu[0] *= nu
-                nu *= 2.0
-                if mu[0] > 1e10:
-                    status = STALLED
-                    break
-                if it >= max_it:
-                    break
-                cur.step()  # the same point, a shorter step
-                it += 1
-        self.q[:] = cur.q
-        return it, status
+            cur.step()  # the same point, a shorter step
+            it += 1
+    return cur, it, status

@@ -25,10 +25,14 @@ from typing import NamedTuple
 import casadi as ca
 import numpy as np
 
+from mocap.errors import SpecificationError
 from mocap.skeleton import Skeleton
+from retarget.ik.point_lm import PointKernel
+from retarget.ik.status import CONVERGED, STALLED
 from retarget.ik.symbolic import forward_kinematics_sx
 
 __all__ = [
+    "METHODS",
     "IKFrameResult",
     "PointIK",
     "correction_weights",
@@ -36,6 +40,14 @@ __all__ = [
     "solve_frames",
     "symbolic_point_positions",
 ]
+
+
+#: ``"lm"``: the compiled, warm-started Levenberg–Marquardt (:mod:`retarget.ik.point_lm`), IPOPT for a
+#: frame it leaves below the floor; ``"ipopt"``: IPOPT on every frame (the reference).
+METHODS = ("lm", "ipopt")
+
+#: Solves with a corrected active set of floor points before a frame is handed to IPOPT.
+_ACTIVE_SET_ROUNDS = 8
 
 
 class IKFrameResult(NamedTuple):
@@ -71,7 +83,10 @@ class PointIK:
     """
 
     def __init__(self, skeleton: Skeleton, point_joints: np.ndarray, point_offsets: np.ndarray, *,
-                 w_ref: np.ndarray, w_smooth: float = 2.0, max_iter: int = 100, solver_options: dict | None = None):
+                 w_ref: np.ndarray, w_smooth: float = 2.0, max_iter: int = 100, solver_options: dict | None = None,
+                 method: str = "lm", floor_tolerance: float = 1e-7):
+        if method not in METHODS:
+            raise SpecificationError(f"unknown point IK method {method!r}; methods: {', '.join(METHODS)}")
         self.skeleton = skeleton
         pj = np.asarray(point_joints, int).reshape(-1)
         po = np.asarray(point_offsets, float).reshape(-1, 3)
@@ -79,7 +94,32 @@ class PointIK:
         moves = skeleton.ancestors[pj][:, skeleton.dof_joint].any(axis=0)  # (D,) DOF moves a point
         self.free = np.flatnonzero(moves)
         self.n_points = P
-        n = self.free.size
+        self.method = method
+        self.floor_tolerance = floor_tolerance
+        self.fallbacks = 0  # frames the LM path handed to IPOPT
+        self._geometry = (pj, po, np.asarray(w_ref, float).reshape(D), float(w_smooth), max_iter,
+                          dict(solver_options or {}))
+        self.lower = np.asarray(skeleton.lower)[self.free]
+        self.upper = np.asarray(skeleton.upper)[self.free]
+        self._ipopt: ca.Function | None = None
+        self.kernel: PointKernel | None = None
+        # the points held at the floor (or at z_upper) when the last frame was solved: the next
+        # frame's first guess of its active set
+        self._held_low = np.zeros(P, bool)
+        self._held_high = np.zeros(P, bool)
+        self._shift = np.zeros(P)
+        if method == "lm":
+            self.kernel = PointKernel(skeleton, pj, po, self.free, w_ref=self._geometry[2][self.free],
+                                      w_smooth=float(w_smooth), max_iterations=max_iter)
+        else:
+            self._build_ipopt()
+
+    def _build_ipopt(self) -> ca.Function:
+        """The IPOPT ``nlpsol`` of the problem (the reference; also the LM path's fallback), built once."""
+        if self._ipopt is not None:
+            return self._ipopt
+        pj, po, w_ref, w_smooth, max_iter, solver_options = self._geometry
+        sk, P, D, n = self.skeleton, self.n_points, self.skeleton.n_dofs, self.free.size
         q = ca.SX.sym("q", n)
         q_ref = ca.SX.sym("q_ref", D)
         delta_prev = ca.SX.sym("delta_prev", n)
@@ -88,27 +128,29 @@ class PointIK:
         full = [q_ref[i] for i in range(D)]
         for k, i in enumerate(self.free):
             full[int(i)] = q[k]
-        q_full = ca.vertcat(*full)
-        x = symbolic_point_positions(skeleton, q_full, pj, po)  # (P, 3)
+        x = symbolic_point_positions(sk, ca.vertcat(*full), pj, po)  # (P, 3)
         self.point_positions = ca.Function("point_positions", [q, q_ref], [x], ["q", "q_ref"], ["x"])
-        w = np.asarray(w_ref, float).reshape(D)[self.free]
+        w = w_ref[self.free]
         delta = q - q_ref[self.free.tolist()]
         err = x - ca.reshape(targets, 3, P).T
         f = ca.sum1(ca.SX(w) * delta ** 2) + w_smooth * ca.sumsqr(delta - delta_prev) \
             + ca.sum1(ca.sum2(ca.reshape(w_target, 3, P).T * err ** 2))
         p = ca.vertcat(q_ref, delta_prev, targets, w_target)
-        self._p_sizes = (D, n, 3 * P, 3 * P)
         opts = {"ipopt.print_level": 0, "print_time": False, "ipopt.sb": "yes", "ipopt.max_iter": max_iter,
                 "ipopt.tol": 1e-9, "ipopt.acceptable_tol": 1e-6, "error_on_fail": False,
                 # a warm start close to the answer: start the barrier small and let it adapt
                 "ipopt.mu_strategy": "adaptive", "ipopt.mu_init": 1e-4, "ipopt.warm_start_init_point": "yes"}
-        opts.update(solver_options or {})
-        self.solver = ca.nlpsol("point_ik", "ipopt", {"x": q, "p": p, "f": f, "g": x[:, 2]}, opts)
-        self.lower = np.asarray(skeleton.lower)[self.free]
-        self.upper = np.asarray(skeleton.upper)[self.free]
+        opts.update(solver_options)
+        self._ipopt = ca.nlpsol("point_ik", "ipopt", {"x": q, "p": p, "f": f, "g": x[:, 2]}, opts)
+        return self._ipopt
 
     def positions(self, q_full: np.ndarray) -> np.ndarray:
         """World positions ``(P, 3)`` of the points for one full pose ``q (D,)``."""
+        if self.kernel is not None:
+            k = self.kernel
+            k.q_ref[:] = q_full
+            k.q[:] = q_full[self.free]
+            return k.evaluate().copy()
         return np.asarray(self.point_positions(q_full[self.free], q_full)).reshape(self.n_points, 3)
 
     def solve(self, q_ref: np.ndarray, *, targets: np.ndarray, w_target: np.ndarray, z_lower: np.ndarray,
@@ -130,9 +172,77 @@ class PointIK:
         if meets:
             return IKFrameResult(q_ref.copy(), True, 0, False)
         start = np.clip(q_ref[self.free] + dp if x0 is None else x0, self.lower, self.upper)
+        if self.kernel is not None:
+            r = self._solve_lm(q_ref, start, dp, targets, w_target, z_lower, z_upper)
+            if r is not None:
+                return r
+            self.fallbacks += 1
+        return self._solve_ipopt(q_ref, start, dp, targets, w_target, z_lower, z_upper)
+
+    def _solve_lm(self, q_ref, start, dp, targets, w_target, z_lower, z_upper) -> IKFrameResult | None:
+        """The compiled LM with the band ``z_lower ≤ z ≤ z_upper`` as an active set (:mod:`retarget.ik.point_lm`).
+
+        A held point's quadratic pulls it toward its bound plus a shift; after each solve the shift
+        grows by what the point still misses (the augmented-Lagrangian update, so the bound is met to
+        ``floor_tolerance`` with a moderate, well-conditioned weight), a held point whose quadratic
+        pulls it *into* the band is let go, and a free point outside the band joins. The set and the
+        shifts start from the previous frame's. None when ``_ACTIVE_SET_ROUNDS`` solves do not settle
+        or the iteration stalled (the caller then asks IPOPT)."""
+        k = self.kernel
+        assert k is not None
+        k.q_ref[:] = q_ref
+        k.q[:] = start
+        k.delta_prev[:] = dp
+        k.targets[:] = targets
+        k.w_target[:] = w_target
+        tol = self.floor_tolerance
+        low, high, shift = self._held_low, self._held_high, self._shift
+        z = self.positions_of_free(start)[:, 2]
+        low |= z < z_lower
+        high |= z > z_upper
+        low &= np.isfinite(z_lower)
+        high &= np.isfinite(z_upper) & ~low
+        bound = np.where(low, z_lower, np.where(high, z_upper, 0.0))
+        iterations = 0
+        for _ in range(_ACTIVE_SET_ROUNDS):
+            held = low | high
+            shift[~held] = 0.0
+            k.active[:] = held
+            k.z_bound[:] = bound + shift
+            it, status = k.run()
+            iterations += it
+            if status == STALLED:
+                return None
+            z = k.evaluate()[:, 2]
+            holds = (k.z_bound - z) * np.where(high, -1.0, 1.0) > 0  # its quadratic pushes it into the band
+            new_low = (low & holds) | (z < z_lower - tol)
+            new_high = (high & holds) | (z > z_upper + tol)
+            miss = np.where(new_low | new_high, np.abs(z - bound), 0.0)
+            if np.array_equal(new_low, low) and np.array_equal(new_high, high) and np.all(miss <= tol):
+                break
+            shift += np.where(low & new_low, bound - z, 0.0) + np.where(high & new_high, bound - z, 0.0)
+            low[:], high[:] = new_low, new_high
+            bound = np.where(low, z_lower, np.where(high, z_upper, 0.0))
+        if np.any(z < z_lower - tol) or np.any(z > z_upper + tol):
+            return None
+        q = q_ref.copy()
+        q[self.free] = k.q
+        return IKFrameResult(q, status == CONVERGED, iterations, True)
+
+    def positions_of_free(self, q_free: np.ndarray) -> np.ndarray:
+        """World positions ``(P, 3)`` with the free DOFs at ``q_free`` and the others at the kernel's
+        ``q_ref`` (the LM path only)."""
+        k = self.kernel
+        assert k is not None
+        k.q[:] = q_free
+        x = k.evaluate().copy()
+        return x
+
+    def _solve_ipopt(self, q_ref, start, dp, targets, w_target, z_lower, z_upper) -> IKFrameResult:
+        solver = self._build_ipopt()
         p = np.concatenate([q_ref, dp, targets.reshape(-1), w_target.reshape(-1)])
-        sol = self.solver(x0=start, p=p, lbx=self.lower, ubx=self.upper, lbg=z_lower, ubg=z_upper)
-        stats = self.solver.stats()
+        sol = solver(x0=start, p=p, lbx=self.lower, ubx=self.upper, lbg=z_lower, ubg=z_upper)
+        stats = solver.stats()
         q = q_ref.copy()
         q[self.free] = np.clip(np.asarray(sol["x"]).reshape(-1), self.lower, self.upper)
         # IPOPT may stop on a tiny search direction at a solution it cannot improve: accept it when

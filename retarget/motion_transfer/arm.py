@@ -92,7 +92,8 @@ def track_end_effector(motion: Motion, target: Skeleton, sites: tuple, mapping: 
     goals, scale = hand_targets(motion, mapping.source_labels, side, centre, reach, tool_rest - centre,
                                 options.workspace_margin)
     F = motion.n_frames
-    ik = PointIK(target, [joint], [offset], w_ref=np.full(target.n_dofs, 1e-3), w_smooth=0.0)
+    ik = PointIK(target, [joint], [offset], w_ref=np.full(target.n_dofs, 1e-3), w_smooth=0.0,
+                 method=options.ik_method)
     inf = np.full(1, np.inf)
     q = np.zeros((F, target.n_dofs))
     prev = _first_pose(target, ik, goals[0])

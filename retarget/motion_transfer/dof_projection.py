@@ -25,7 +25,7 @@ from scipy.spatial.transform import Rotation
 
 from mocap.rotations import matrix_from_axis_angle
 
-__all__ = ["project_rotations", "rotation_from_dofs", "unwrap_within_limits"]
+__all__ = ["project_rotations", "rotation_from_dofs", "rotation_vector", "unwrap_within_limits"]
 
 _TWO_PI = 2.0 * np.pi
 
@@ -133,7 +133,7 @@ def project_rotations(axes: np.ndarray, R_des: np.ndarray, lower: np.ndarray, up
         cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
         costs.append(_cost(axes, cands[-1], R_des))
     if q_init is None and (not costs or np.min(costs, axis=0).max() > 1e-12):
-        rv = Rotation.from_matrix(R_des).as_rotvec()
+        rv = rotation_vector(R_des)
         for q0 in (np.linalg.lstsq(axes.T, rv.T, rcond=None)[0].T, np.zeros((F, D))):
             cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
             costs.append(_cost(axes, cands[-1], R_des))
@@ -166,7 +166,6 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
     """Index ``(F,)`` of the candidate per frame: among the equally good ones (``ok (S, F)``) the
     smallest rotation at the first frame, then the one nearest the previous frame's choice (two
     Euler branches give the same rotation; switching between them would flip angles by π)."""
-    F = C.shape[1]
     choice = np.argmax(ok, axis=0)
     ties = ok.sum(axis=0) > 1
     if preferred is not None:
@@ -174,32 +173,62 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
         choice = np.where(ok[preferred], preferred, choice)
     if not ties.any():
         return choice
-    prev = None
-    for f in range(F):
-        if ties[f]:
-            idx = np.flatnonzero(ok[:, f])
-            if prev is None:
-                score = np.abs(_wrapped(C[idx, f])).sum(axis=1)
-            else:
-                score = np.abs(_wrapped(C[idx, f] - prev)).sum(axis=1)
-            choice[f] = idx[int(np.argmin(score))]
-        prev = C[choice[f], f]
+    # only the tied frames need a decision, each against the frame before it (decided by then):
+    # the distances between every candidate and every candidate of the frame before, all at once
+    far = np.where(ok, 0.0, np.inf).T  # (F, S): candidates not as good as the best never win
+    first = np.abs(_wrapped(C[:, 0])).sum(axis=1) + far[0]
+    dist = np.abs(_wrapped(C[:, None, 1:] - C[None, :, :-1])).sum(axis=-1)  # (S_now, S_before, F-1)
+    dist = np.transpose(dist, (2, 0, 1)) + far[1:, :, None]  # (F-1, S_now, S_before)
+    for f in np.flatnonzero(ties).tolist():
+        choice[f] = int(np.argmin(first)) if f == 0 else int(np.argmin(dist[f - 1, :, choice[f - 1]]))
     return choice
 
 
 def _cost(axes: np.ndarray, q: np.ndarray, R_des: np.ndarray) -> np.ndarray:
     R = rotation_from_dofs(axes, q)
-    return np.linalg.norm(Rotation.from_matrix(np.einsum("fab,fcb->fac", R, R_des)).as_rotvec(), axis=1)
+    return np.linalg.norm(rotation_vector(np.einsum("fab,fcb->fac", R, R_des)), axis=1)
+
+
+def rotation_vector(R: np.ndarray) -> np.ndarray:
+    """``log(R)`` as rotation vectors ``(F, 3)`` of rotation matrices ``(F, 3, 3)``.
+
+    From the skew part, ``v = sin θ · axis`` and ``θ = atan2(‖v‖, (tr R − 1)/2)``, which is accurate
+    for every angle but those near π, where ``sin θ`` vanishes and the axis is read from the symmetric
+    part: those few go to scipy's quaternion route. Several times faster than scipy for all frames
+    (the projection calls it once per iteration).
+    """
+    v = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    s = np.linalg.norm(v, axis=1)
+    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
+    theta = np.arctan2(s, c)
+    small = s < 1e-12
+    factor = np.where(small, 1.0 + theta ** 2 / 6.0, theta / np.where(small, 1.0, s))
+    out = v * factor[:, None]
+    near_pi = theta > 3.0
+    if near_pi.any():
+        out[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
+    return out
 
 
 def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
             iterations: int) -> np.ndarray:
+    """Bounded Gauss–Newton steps on the frames that still move (a frame whose error vanished or
+    whose step stopped changing it is left where it is)."""
+    q = np.array(q, float)
+    todo = np.arange(q.shape[0])
     for _ in range(iterations):
-        R_cur, J = _with_jacobian(axes, q)
-        err = Rotation.from_matrix(np.einsum("fab,fcb->fac", R_cur, R_des)).as_rotvec()  # log(R Rdᵀ)
-        if np.abs(err).max() < 1e-13:
+        R_cur, J = _with_jacobian(axes, q[todo])
+        err = rotation_vector(np.einsum("fab,fcb->fac", R_cur, R_des[todo]))  # log(R Rdᵀ)
+        moving = np.abs(err).max(axis=1) >= 1e-13
+        if not moving.any():
             break
-        q = _bounded_step(q, J, err, lower, upper)
+        todo, J, err = todo[moving], J[moving], err[moving]
+        new = _bounded_step(q[todo], J, err, lower, upper)
+        changed = np.abs(new - q[todo]).max(axis=1) > 1e-15
+        q[todo] = new
+        todo = todo[changed]
+        if not todo.size:
+            break
     return q
 
 

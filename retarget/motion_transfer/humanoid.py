@@ -341,9 +341,12 @@ def _hold(tgt: Skeleton, naive: np.ndarray, plan: ContactPlan, rate: float, opti
     z_lower[:, :Pf] = 0.0  # every sole point above the floor, always
     size = leg_length(tgt, {}) or REFERENCE_LEG_LENGTH
     ik = PointIK(tgt, [p.joint for p in points], [p.offset for p in points],
-                 w_ref=correction_weights(tgt, size), w_smooth=smoothing_weight(rate, options.smooth_time))
+                 w_ref=correction_weights(tgt, size), w_smooth=smoothing_weight(rate, options.smooth_time),
+                 method=options.ik_method)
     q, stats = solve_frames(ik, naive, targets=targets, w_target=weights, z_lower=z_lower,
                             z_upper=np.full((F, P), np.inf))
+    stats["method"] = options.ik_method
+    stats["ipopt_fallbacks"] = ik.fallbacks
     rot = tgt.dof_is_rotation
     q[:, rot] = unwrap_within_limits(q[:, rot], tgt.lower[rot], tgt.upper[rot])
     return q, stats

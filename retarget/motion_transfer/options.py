@@ -10,6 +10,7 @@ import numpy as np
 from mocap.errors import SpecificationError
 from mocap.motion import Motion
 from retarget.contacts import ContactOptions
+from retarget.ik.point_ik import METHODS as IK_METHODS
 
 __all__ = ["MODES", "TransferOptions", "TransferResult"]
 
@@ -38,6 +39,9 @@ class TransferOptions:
     mode : ``"auto"``, ``"humanoid"`` or ``"end_effector"`` (track the right hand with an arm's tool)
     effector_label : source label the end effector tracks (``wrist_r``)
     workspace_margin : fraction of the arm's reach the source's arm reach is scaled to
+    ik_method : the contact and end-effector IK: ``"lm"`` (compiled, warm-started Levenberg–Marquardt,
+        the default) or ``"ipopt"`` (IPOPT on every frame, the reference); see
+        :class:`~retarget.ik.point_ik.PointIK`
     """
 
     contacts: bool = True
@@ -54,10 +58,13 @@ class TransferOptions:
     mode: str = "auto"
     effector_label: str = "wrist_r"
     workspace_margin: float = 0.9
+    ik_method: str = "lm"
 
     def __post_init__(self) -> None:
         if self.mode not in MODES:
             raise SpecificationError(f"unknown transfer mode {self.mode!r}; modes: {', '.join(MODES)}")
+        if self.ik_method not in IK_METHODS:
+            raise SpecificationError(f"unknown ik_method {self.ik_method!r}; methods: {', '.join(IK_METHODS)}")
         if self.root_scale is not None and not self.root_scale > 0:
             raise SpecificationError(f"root_scale must be positive, got {self.root_scale}")
         if self.blend_time < 0:
