@@ -5,7 +5,12 @@ its knee limits corrected), ``humanoid_robot`` and ``robot_arm``; the identity, 
 checks run on the walk; every BVH in ``tests/data/real/bvh`` serves as a source and as a target.
 Prints tables and, as the last line, JSON with the figures.
 
-Usage: python bench/transfer.py [--seconds 4] [--rate 60] [--frames 240]
+The speed section first: the demo's walk (8 s at 120 Hz, fitted; from ``--demo-dir`` as ``retarget
+demo`` wrote it, else synthesised and fitted here like the demo does) retargeted to ``game`` with the
+compiled LM contact IK and with IPOPT (``TransferOptions.ik_method``), side by side in one run: frames
+per second, foot skating, penetration and limit violations of each.
+
+Usage: python bench/transfer.py [--seconds 4] [--rate 60] [--frames 240] [--demo-dir DIR] [--speed-only]
 """
 
 from __future__ import annotations
@@ -19,11 +24,14 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from mocap.filtering import lowpass_motion
 from mocap.io import bvh, load
 from mocap.kinematics import forward_kinematics
 from mocap.motion import Motion
 from mocap.rigs import load_rig, rig_from_dict
-from mocap.synth import MotionSpec, make_motion
+from mocap.sample_validity import mask_invalid_samples
+from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, SubjectSpec, draw_subject_rig, make_motion, synthesize
+from retarget.ik import MarkerIK
 from retarget.motion_transfer import TransferOptions, transfer
 
 REAL = Path(__file__).resolve().parent.parent / "tests" / "data" / "real" / "bvh"
@@ -58,17 +66,72 @@ def real_motion(name, frames, rate):
     return Motion(m.skeleton, m.q[: frames * step : step], m.rate / step, dict(m.meta))
 
 
+def smooth_fit(motion: Motion) -> Motion:
+    """``retarget.pipeline.stages.smooth_fit`` (not imported: ``bench/render.py`` shadows the ``render``
+    package that the pipeline imports when this file runs as a script)."""
+    return lowpass_motion(motion, min(10.0, 0.45 * motion.rate))
+
+
+def demo_walk(demo_dir: str | None):
+    """The demo's fitted walk (smoothed as the pipeline does) and the source rig's sites."""
+    if demo_dir is not None:
+        rig = load_rig(str(Path(demo_dir) / "subject.json"))
+        return smooth_fit(load(Path(demo_dir) / "walk_fit.bvh", units="cm")), rig.sites
+    rng = np.random.default_rng(0)
+    subject = draw_subject_rig(SubjectSpec(height_scale=float(rng.uniform(0.93, 1.07)), segment_scale=0.10,
+                                           misplace_m=0.015), rng=rng)
+    capture, _ = synthesize(CaptureSpec(motion=MotionSpec("walk", seconds=8.0, rate=120.0), subject=subject,
+                                        artifacts=ArtifactSpec.realistic()), rng=rng)
+    fit = MarkerIK(subject.markers).solve(mask_invalid_samples(capture)[0])
+    return smooth_fit(fit.motion), subject.sites
+
+
+def speed(demo_dir: str | None) -> dict:
+    """Transfer of the demo walk to game, LM vs IPOPT contact IK (best of two runs after a warm-up)."""
+    walk, sites = demo_walk(demo_dir)
+    game = load_rig("game")
+    out = {"frames": walk.n_frames, "rate": walk.rate}
+    t0 = time.perf_counter()
+    transfer(walk, game, source_sites=sites)  # compiles (or loads) the point IK library once
+    out["first_call_seconds"] = time.perf_counter() - t0
+    for method in ("lm", "ipopt"):
+        times = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            rep = transfer(walk, game, source_sites=sites, options=TransferOptions(ik_method=method)).report
+            times.append(time.perf_counter() - t0)
+        out[method] = {"seconds": min(times), "frames_per_second": walk.n_frames / min(times),
+                       "skating_mm": rep["foot_skating_mm"], "skating_max_mm": rep["foot_skating_max_mm"],
+                       "penetration_mm": rep["floor_penetration_mm"], "violations": rep["limit_violations"],
+                       "jitter": rep["jitter"], "ik": rep["ik"]}
+        r = out[method]
+        print(f"walk -> game {method:5s}: {r['seconds']:.3f} s, {r['frames_per_second']:.0f} frames/s, skating "
+              f"{r['skating_mm']:.4f} mm (max {r['skating_max_mm']:.4f}), penetration {r['penetration_mm']:.2e} mm, "
+              f"{r['violations']} violations, IK {r['ik']}")
+    out["speedup"] = out["ipopt"]["seconds"] / out["lm"]["seconds"]
+    out["loadavg"] = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else None
+    print(f"speed-up {out['speedup']:.2f}x; load average {out['loadavg']}")
+    return out
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--seconds", type=float, default=4.0)
     ap.add_argument("--rate", type=float, default=60.0)
     ap.add_argument("--frames", type=int, default=240, help="frames of each real BVH")
+    ap.add_argument("--demo-dir", help="a `retarget demo` output folder (walk_fit.bvh, subject.json)")
+    ap.add_argument("--speed-only", action="store_true", help="only the speed section")
     args = ap.parse_args()
+    speed_figures = speed(args.demo_dir)
+    if args.speed_only:
+        print(json.dumps({"speed": speed_figures}))
+        return
     human = load_rig("human")
     motions = {n: make_motion(MotionSpec(n, seconds=args.seconds, rate=args.rate), rng=0, subject=human)
                for n in ("walk", "run", "jump")}
     targets = {"game": load_rig("game"), "humanoid_robot": load_rig("humanoid_robot")}
-    out: dict = {"feet": [], "checks": {}, "robot_arm": [], "real_source": [], "real_target": []}
+    out: dict = {"speed": speed_figures, "feet": [], "checks": {}, "robot_arm": [], "real_source": [],
+                 "real_target": []}
 
     print(f"{'case':28s} {'skate mm':>9s} {'max':>6s} {'naive':>8s} {'pen mm':>7s} {'viol':>4s} "
           f"{'jitter':>7s} {'naive':>7s} {'s':>5s}")
