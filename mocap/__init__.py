@@ -7,17 +7,26 @@ from mocap.errors import (
     MocapWarning,
     SpecificationError,
 )
-from mocap.kinematics import (
-    forward_kinematics,
-    forward_kinematics_matrix_stack,
-    joint_positions,
-    point_jacobian,
-)
-from mocap.markers import MarkerSet, MarkerSpec, Trajectories
-from mocap.model_outputs import ModelOutputs
-from mocap.motion import Motion
-from mocap.rigs import RIG_NAMES, Rig, load_rig
-from mocap.skeleton import Dof, Skeleton
+from mocap.lazy_exports import lazy_getattr
+
+#: public name -> module that defines it, imported on first use: ``retarget --help`` and the error
+#: types need no NumPy
+_EXPORTS = {
+    "forward_kinematics": "mocap.kinematics",
+    "forward_kinematics_matrix_stack": "mocap.kinematics",
+    "joint_positions": "mocap.kinematics",
+    "point_jacobian": "mocap.kinematics",
+    "MarkerSet": "mocap.markers",
+    "MarkerSpec": "mocap.markers",
+    "Trajectories": "mocap.markers",
+    "ModelOutputs": "mocap.model_outputs",
+    "Motion": "mocap.motion",
+    "RIG_NAMES": "mocap.rigs",
+    "Rig": "mocap.rigs",
+    "load_rig": "mocap.rigs",
+    "Dof": "mocap.skeleton",
+    "Skeleton": "mocap.skeleton",
+}
 
 __all__ = [
     "RIG_NAMES",
@@ -40,3 +49,9 @@ __all__ = [
     "load_rig",
     "point_jacobian",
 ]
+
+__getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

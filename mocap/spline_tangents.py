@@ -29,7 +29,6 @@ the straight line), so an error bound can be checked against both readers.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from mocap.channels import Channels, Tangents, channel_layout, channels_from_q
 from mocap.keyframes import Keyframes
@@ -57,6 +56,9 @@ def spline_derivatives(t: np.ndarray, values: np.ndarray) -> np.ndarray:
     values = np.asarray(values, dtype=float)
     if t.size < 3:
         return np.zeros_like(values)
+    # imported here: scipy.interpolate costs ~0.3 s, and every file read imports this module (mocap.io)
+    from scipy.interpolate import CubicSpline
+
     return CubicSpline(t, values, axis=0, bc_type="clamped")(t, 1)
 
 

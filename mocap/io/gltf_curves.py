@@ -31,7 +31,6 @@ import weakref
 from typing import NamedTuple
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from mocap.channels import Channels, channel_layout, channels_from_q, q_from_channels
 from mocap.keyframes import Keyframes
@@ -77,6 +76,9 @@ def play_channel(frames: np.ndarray, values: np.ndarray, n_frames: int, *, rate:
     if frames.size == 1:
         out = np.repeat(v, n_frames, axis=0)
     elif cubic and frames.size >= 3:
+        # imported here: scipy.interpolate costs ~0.3 s, and every file read imports this module
+        from scipy.interpolate import CubicSpline
+
         out = CubicSpline(tk, v, axis=0, bc_type="clamped")(np.clip(t, tk[0], tk[-1]))
     elif cubic:  # two keys: one cubic with flat ends
         u = np.clip((t - tk[0]) / (tk[1] - tk[0]), 0.0, 1.0)[:, None]

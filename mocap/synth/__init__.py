@@ -7,24 +7,34 @@ full virtual studio with cameras, occlusion and triangulation — and tells exac
 (:class:`Truth`, saved as ``.npz``). See ``docs/synth.md``.
 """
 
-from mocap.synth.capture import draw_subject_rig, make_motion, make_subject, synthesize
-from mocap.synth.motions import (
-    DEFAULT_SECONDS,
-    MOTION_HELP,
-    default_seconds,
-    generate_motion,
-)
-from mocap.synth.plan import CONTACT_SITES, GeneratedMotion
-from mocap.synth.spec import (
-    MOTION_NAMES,
-    ArtifactSpec,
-    CaptureSpec,
-    MotionSpec,
-    OpticalSpec,
-    SubjectSpec,
-)
-from mocap.synth.subject import Subject, draw_subject, subject_from_rig
-from mocap.synth.truth import TRUTH_KEYS, TRUTH_VERSION, Truth
+from mocap.lazy_exports import lazy_getattr
+
+#: public name -> module that defines it (imported on first use: the generators need SciPy, and the
+#: CLI help only the motion names)
+_EXPORTS = {
+    "draw_subject_rig": "mocap.synth.capture",
+    "make_motion": "mocap.synth.capture",
+    "make_subject": "mocap.synth.capture",
+    "synthesize": "mocap.synth.capture",
+    "default_seconds": "mocap.synth.motions",
+    "generate_motion": "mocap.synth.motions",
+    "CONTACT_SITES": "mocap.synth.plan",
+    "GeneratedMotion": "mocap.synth.plan",
+    "DEFAULT_SECONDS": "mocap.synth.motion_names",
+    "MOTION_HELP": "mocap.synth.motion_names",
+    "MOTION_NAMES": "mocap.synth.motion_names",
+    "ArtifactSpec": "mocap.synth.spec",
+    "CaptureSpec": "mocap.synth.spec",
+    "MotionSpec": "mocap.synth.spec",
+    "OpticalSpec": "mocap.synth.spec",
+    "SubjectSpec": "mocap.synth.spec",
+    "Subject": "mocap.synth.subject",
+    "draw_subject": "mocap.synth.subject",
+    "subject_from_rig": "mocap.synth.subject",
+    "TRUTH_KEYS": "mocap.synth.truth",
+    "TRUTH_VERSION": "mocap.synth.truth",
+    "Truth": "mocap.synth.truth",
+}
 
 __all__ = [
     "CONTACT_SITES",
@@ -50,3 +60,9 @@ __all__ = [
     "subject_from_rig",
     "synthesize",
 ]
+
+__getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)

@@ -16,27 +16,11 @@ import numpy as np
 from mocap.errors import SpecificationError
 from mocap.synth import gait, jump, rom, standing
 from mocap.synth.foot import feet_of
+from mocap.synth.motion_names import DEFAULT_SECONDS, MOTION_HELP, MOTION_NAMES
 from mocap.synth.plan import GeneratedMotion
-from mocap.synth.spec import MOTION_NAMES
 from mocap.synth.subject import Subject
 
 __all__ = ["DEFAULT_SECONDS", "MOTION_HELP", "MOTION_NAMES", "default_seconds", "generate_motion"]
-
-#: Length of each motion when no duration is given (``rom``: its whole sequence at speed 1).
-DEFAULT_SECONDS = {"walk": 6.0, "run": 5.0, "jump": 4.0, "squat": 8.0, "reach": 8.0, "tpose": 3.0, "apose": 3.0,
-                   "rom": rom.NATURAL_SECONDS}
-
-#: One line per motion, for the CLI help and the README.
-MOTION_HELP = {
-    "walk": "straight walk along +X through the origin, heel-to-toe feet, arm swing (1.25 m/s at speed 1)",
-    "run": "straight run along +X with a flight phase (3 m/s at speed 1)",
-    "jump": "vertical countermovement jumps of 20-30 cm on the spot",
-    "squat": "body-weight squats toward parallel, arms forward",
-    "reach": "one-arm reaches forward, up, to the side, down to the floor and across the body",
-    "tpose": "static T-pose with postural sway (calibration)",
-    "apose": "static A-pose with postural sway",
-    "rom": "range-of-motion sequence moving every joint through most of its range (calibration)",
-}
 
 _GENERATORS: dict[str, Callable[..., GeneratedMotion]] = {
     "walk": lambda sub, feet, **kw: gait.gait(sub, feet, running=False, **kw),

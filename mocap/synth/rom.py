@@ -19,6 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from mocap.synth.keytrack import KeyTrack
+from mocap.synth.motion_names import DEFAULT_SECONDS
 from mocap.synth.plan import GeneratedMotion, realize
 from mocap.synth.standing import (
     ARMS_DOWN,
@@ -35,7 +36,7 @@ __all__ = ["NATURAL_SECONDS", "rom"]
 _D = np.pi / 180.0
 
 #: Length of the sequence at speed 1 (seconds).
-NATURAL_SECONDS = 66.0
+NATURAL_SECONDS = DEFAULT_SECONDS["rom"]
 
 #: (time, hip flex, hip abd, hip rot, knee, ankle dorsi, ankle inv, toe) of a lifted leg, times in
 #: seconds from lift-off of a 10 s stretch; angles in degrees, mirrored for the right leg by the rig.

@@ -13,8 +13,11 @@ from typing import Any
 
 from mocap.errors import SpecificationError
 from mocap.rigs import Rig
+from mocap.synth.motion_names import DEFAULT_SECONDS, MOTION_HELP, MOTION_NAMES
 
 __all__ = [
+    "DEFAULT_SECONDS",
+    "MOTION_HELP",
     "MOTION_NAMES",
     "ArtifactSpec",
     "CaptureSpec",
@@ -22,10 +25,6 @@ __all__ = [
     "OpticalSpec",
     "SubjectSpec",
 ]
-
-#: The procedural motions, in the order the CLI lists them.
-MOTION_NAMES = ("walk", "run", "jump", "squat", "reach", "tpose", "apose", "rom")
-
 
 def _check(cond: bool, where: str, message: str) -> None:
     if not cond:

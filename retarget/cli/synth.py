@@ -40,13 +40,13 @@ examples:
 
 
 def _motions_text() -> str:
-    from mocap.synth.motions import DEFAULT_SECONDS, MOTION_HELP
+    from mocap.synth.motion_names import DEFAULT_SECONDS, MOTION_HELP
 
     return "\n".join(f"  {n:<6} {h} (default {DEFAULT_SECONDS[n]:g} s)" for n, h in MOTION_HELP.items())
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    from mocap.synth.spec import MOTION_NAMES
+    from mocap.synth.motion_names import MOTION_NAMES
 
     parser.description = DESCRIPTION.format(motions=_motions_text())
     parser.add_argument("output", help="the capture to write (.c3d or .trc)")
