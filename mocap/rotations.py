@@ -14,6 +14,8 @@ __all__ = [
     "matrix_from_axes_angles",
     "matrix_from_axis_angle",
     "matrix_from_euler",
+    "rotation_angle_from_matrix",
+    "rotation_vector_from_matrix",
     "skew",
     "tait_bryan_angles",
     "wrap_angle",
@@ -58,6 +60,39 @@ def matrix_from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
     s = np.sin(angle)[..., None, None]
     outer = axis[..., :, None] * axis[..., None, :]
     return c * np.eye(3) + (1.0 - c) * outer + s * skew(axis)
+
+
+def rotation_angle_from_matrix(R: np.ndarray) -> np.ndarray:
+    """Rotation angles ``θ ∈ [0, π]`` (radians) of rotation matrices ``R (..., 3, 3)``:
+    ``atan2(‖v‖, (tr R − 1)/2)`` with ``v = sin θ · axis`` from the skew part, accurate at every angle."""
+    R = np.asarray(R, dtype=float)
+    v = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
+    return np.arctan2(np.linalg.norm(v, axis=-1), 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0))
+
+
+def rotation_vector_from_matrix(R: np.ndarray) -> np.ndarray:
+    """``log(R)`` as rotation vectors ``θ · axis`` ``(F, 3)`` of rotation matrices ``R (F, 3, 3)``.
+
+    The axis is ``v / sin θ`` from the skew part; within 0.14 rad of π, where ``sin θ`` vanishes, it is
+    read from the symmetric part ``(R + Rᵀ)/2 − cos θ I = (1 − cos θ) a aᵀ`` (its largest column, the
+    sign taken from ``v``). A numpy-only, several times faster stand-in for scipy's ``as_rotvec``.
+    """
+    R = np.asarray(R, dtype=float)
+    v = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
+    s = np.linalg.norm(v, axis=1)
+    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
+    theta = np.arctan2(s, c)
+    small = s < 1e-12
+    out = v * np.where(small, 1.0 + theta ** 2 / 6.0, theta / np.where(small, 1.0, s))[:, None]
+    near = np.flatnonzero(theta > 3.0)
+    if near.size:
+        B = 0.5 * (R[near] + np.swapaxes(R[near], 1, 2)) - c[near, None, None] * np.eye(3)
+        k = np.argmax(np.einsum("fii->fi", B), axis=1)
+        axis = B[np.arange(near.size), :, k]
+        axis /= np.linalg.norm(axis, axis=1, keepdims=True)
+        axis *= np.where(np.einsum("fa,fa->f", axis, v[near]) < 0, -1.0, 1.0)[:, None]
+        out[near] = axis * theta[near, None]
+    return out
 
 
 def matrix_from_euler(order: str, angles: np.ndarray) -> np.ndarray:

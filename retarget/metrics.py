@@ -13,9 +13,8 @@ from __future__ import annotations
 import warnings
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from mocap.rotations import wrap_angle
+from mocap.rotations import rotation_angle_from_matrix, wrap_angle
 from retarget.contacts import contact_phases
 
 __all__ = [
@@ -235,8 +234,7 @@ def rotation_difference(R_a: np.ndarray, R_b: np.ndarray) -> np.ndarray:
     """Geodesic angle (radians) between rotation matrices ``(..., 3, 3)``: ``‖log(R_a R_bᵀ)‖``."""
     Ra = np.asarray(R_a, float)
     Rb = np.asarray(R_b, float)
-    rel = np.einsum("...ab,...cb->...ac", Ra, Rb).reshape(-1, 3, 3)
-    return np.linalg.norm(Rotation.from_matrix(rel).as_rotvec(), axis=1).reshape(Ra.shape[:-2])
+    return rotation_angle_from_matrix(np.einsum("...ab,...cb->...ac", Ra, Rb))
 
 
 def summary(values: np.ndarray, scale: float = 1.0) -> dict:

@@ -8,11 +8,11 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from mocap.rigs import load_rig
+from mocap.rotations import rotation_angle_from_matrix, rotation_vector_from_matrix
 from mocap.synth import MotionSpec, make_motion
 from retarget.contacts import foot_points
 from retarget.ik.point_ik import PointIK, correction_weights
 from retarget.motion_transfer import TransferOptions, transfer
-from retarget.motion_transfer.dof_projection import rotation_vector
 from retarget.motion_transfer.mapping import label_joints
 
 
@@ -55,15 +55,16 @@ def test_transfer_lm_matches_ipopt_figures():
     assert lm["foot_skating_mm"] <= ref["foot_skating_mm"] + 0.01
 
 
-def test_rotation_vector_matches_scipy_at_every_angle():
+def test_rotation_vector_and_angle_match_scipy_at_every_angle():
     rng = np.random.default_rng(3)
     rv = rng.normal(size=(500, 3))
     rv *= (rng.uniform(0, np.pi, 500) / np.linalg.norm(rv, axis=1))[:, None]
     rv[:5] *= 1e-9  # near the identity
-    R = Rotation.from_rotvec(rv).as_matrix()
-    mine = rotation_vector(R)
+    rv[5:10] *= (np.pi - 1e-9) / np.linalg.norm(rv[5:10], axis=1, keepdims=True)  # near π
+    mine = rotation_vector_from_matrix(R := Rotation.from_rotvec(rv).as_matrix())
     ref = Rotation.from_matrix(R).as_rotvec()
     # near π the sign of the axis is a free choice: compare the rotations
-    assert np.allclose(Rotation.from_rotvec(mine).as_matrix(), R, atol=1e-12)
+    assert np.allclose(Rotation.from_rotvec(mine).as_matrix(), R, atol=1e-10)
     ok = np.linalg.norm(ref, axis=1) < 3.0
     assert np.abs(mine[ok] - ref[ok]).max() < 1e-12
+    assert np.abs(rotation_angle_from_matrix(R) - np.linalg.norm(ref, axis=1)).max() < 1e-7

@@ -28,7 +28,7 @@ import numpy as np
 from mocap.errors import SpecificationError
 from mocap.skeleton import Skeleton
 from retarget.ik.point_lm import PointKernel
-from retarget.ik.status import CONVERGED, STALLED
+from retarget.ik.status import CONVERGED
 from retarget.ik.symbolic import forward_kinematics_sx
 
 __all__ = [
@@ -186,8 +186,8 @@ class PointIK:
         grows by what the point still misses (the augmented-Lagrangian update, so the bound is met to
         ``floor_tolerance`` with a moderate, well-conditioned weight), a held point whose quadratic
         pulls it *into* the band is let go, and a free point outside the band joins. The set and the
-        shifts start from the previous frame's. None when ``_ACTIVE_SET_ROUNDS`` solves do not settle
-        or the iteration stalled (the caller then asks IPOPT)."""
+        shifts start from the previous frame's. When ``_ACTIVE_SET_ROUNDS`` solves do not settle, the
+        last one that met the band is the answer; None when none did (the caller then asks IPOPT)."""
         k = self.kernel
         assert k is not None
         k.q_ref[:] = q_ref
@@ -204,16 +204,20 @@ class PointIK:
         high &= np.isfinite(z_upper) & ~low
         bound = np.where(low, z_lower, np.where(high, z_upper, 0.0))
         iterations = 0
+        q_inside = None
         for _ in range(_ACTIVE_SET_ROUNDS):
             held = low | high
             shift[~held] = 0.0
             k.active[:] = held
             k.z_bound[:] = bound + shift
+            # (a stalled iteration — μ ran away because no step lowers the cost in floating point — is
+            # judged like the others: by the band below)
             it, status = k.run()
             iterations += it
-            if status == STALLED:
-                return None
             z = k.evaluate()[:, 2]
+            inside = bool(np.all(z >= z_lower - tol) and np.all(z <= z_upper + tol))
+            if inside:
+                q_inside = k.q.copy()
             holds = (k.z_bound - z) * np.where(high, -1.0, 1.0) > 0  # its quadratic pushes it into the band
             new_low = (low & holds) | (z < z_lower - tol)
             new_high = (high & holds) | (z > z_upper + tol)
@@ -223,8 +227,12 @@ class PointIK:
             shift += np.where(low & new_low, bound - z, 0.0) + np.where(high & new_high, bound - z, 0.0)
             low[:], high[:] = new_low, new_high
             bound = np.where(low, z_lower, np.where(high, z_upper, 0.0))
-        if np.any(z < z_lower - tol) or np.any(z > z_upper + tol):
-            return None
+        if not inside:
+            if q_inside is None:
+                return None
+            # the set cycled (a contact bearing almost nothing flips in and out): the last solve that
+            # met the band
+            k.q[:] = q_inside
         q = q_ref.copy()
         q[self.free] = k.q
         return IKFrameResult(q, status == CONVERGED, iterations, True)

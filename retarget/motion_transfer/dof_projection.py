@@ -23,9 +23,9 @@ import warnings
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from mocap.rotations import matrix_from_axis_angle
+from mocap.rotations import matrix_from_axis_angle, rotation_vector_from_matrix
 
-__all__ = ["project_rotations", "rotation_from_dofs", "rotation_vector", "unwrap_within_limits"]
+__all__ = ["project_rotations", "rotation_from_dofs", "unwrap_within_limits"]
 
 _TWO_PI = 2.0 * np.pi
 
@@ -133,7 +133,7 @@ def project_rotations(axes: np.ndarray, R_des: np.ndarray, lower: np.ndarray, up
         cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
         costs.append(_cost(axes, cands[-1], R_des))
     if q_init is None and (not costs or np.min(costs, axis=0).max() > 1e-12):
-        rv = rotation_vector(R_des)
+        rv = rotation_vector_from_matrix(R_des)
         for q0 in (np.linalg.lstsq(axes.T, rv.T, rcond=None)[0].T, np.zeros((F, D))):
             cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
             costs.append(_cost(axes, cands[-1], R_des))
@@ -186,28 +186,7 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
 
 def _cost(axes: np.ndarray, q: np.ndarray, R_des: np.ndarray) -> np.ndarray:
     R = rotation_from_dofs(axes, q)
-    return np.linalg.norm(rotation_vector(np.einsum("fab,fcb->fac", R, R_des)), axis=1)
-
-
-def rotation_vector(R: np.ndarray) -> np.ndarray:
-    """``log(R)`` as rotation vectors ``(F, 3)`` of rotation matrices ``(F, 3, 3)``.
-
-    From the skew part, ``v = sin θ · axis`` and ``θ = atan2(‖v‖, (tr R − 1)/2)``, which is accurate
-    for every angle but those near π, where ``sin θ`` vanishes and the axis is read from the symmetric
-    part: those few go to scipy's quaternion route. Several times faster than scipy for all frames
-    (the projection calls it once per iteration).
-    """
-    v = 0.5 * np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=1)
-    s = np.linalg.norm(v, axis=1)
-    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
-    theta = np.arctan2(s, c)
-    small = s < 1e-12
-    factor = np.where(small, 1.0 + theta ** 2 / 6.0, theta / np.where(small, 1.0, s))
-    out = v * factor[:, None]
-    near_pi = theta > 3.0
-    if near_pi.any():
-        out[near_pi] = Rotation.from_matrix(R[near_pi]).as_rotvec()
-    return out
+    return np.linalg.norm(rotation_vector_from_matrix(np.einsum("fab,fcb->fac", R, R_des)), axis=1)
 
 
 def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -218,7 +197,7 @@ def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarra
     todo = np.arange(q.shape[0])
     for _ in range(iterations):
         R_cur, J = _with_jacobian(axes, q[todo])
-        err = rotation_vector(np.einsum("fab,fcb->fac", R_cur, R_des[todo]))  # log(R Rdᵀ)
+        err = rotation_vector_from_matrix(np.einsum("fab,fcb->fac", R_cur, R_des[todo]))  # log(R Rdᵀ)
         moving = np.abs(err).max(axis=1) >= 1e-13
         if not moving.any():
             break
