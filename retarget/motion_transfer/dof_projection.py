@@ -18,10 +18,7 @@ are held there for the rest of the step (one active-set pass).
 
 from __future__ import annotations
 
-import warnings
-
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mocap.rotations import matrix_from_axis_angle, rotation_vector_from_matrix
 
@@ -64,10 +61,7 @@ def _euler_init(axes: np.ndarray, R: np.ndarray, lower: np.ndarray, upper: np.nd
         B[:, 2] *= -1.0
         sign[2] = -1.0
     local = np.einsum("ba,fbc,cd->fad", B, R, B)  # Bᵀ R B: the rotation in the axes' basis
-    with warnings.catch_warnings():
-        # at gimbal lock scipy warns and sets the third angle to 0; the refinement handles it
-        warnings.simplefilter("ignore", UserWarning)
-        a = Rotation.from_matrix(local).as_euler("XYZ") * sign
+    a = _intrinsic_xyz(local) * sign
     # the other branch of a Tait-Bryan decomposition: (a1 + π, π − a2, a3 + π), signs applied
     b = np.stack([a[:, 0] + np.pi, sign[1] * (np.pi - sign[1] * a[:, 1]), a[:, 2] + sign[2] * np.pi], axis=1)
     b = (b + np.pi) % _TWO_PI - np.pi
@@ -75,6 +69,18 @@ def _euler_init(axes: np.ndarray, R: np.ndarray, lower: np.ndarray, upper: np.nd
     va, vb = _violation(a, lower, upper), _violation(b, lower, upper)
     use_b = vb < va - 1e-12
     return [np.where(use_b[:, None], b, a), np.where(use_b[:, None], a, b)]
+
+
+def _intrinsic_xyz(R: np.ndarray) -> np.ndarray:
+    """Angles ``(F, 3)`` with ``R = R_x(a₀) R_y(a₁) R_z(a₂)`` (``R[0, 2] = sin a₁``); at gimbal lock
+    (``cos a₁ ≈ 0``) the third angle is 0, like scipy's ``as_euler("XYZ")`` (the refinement that
+    follows handles the lock). Closed form: scipy orthogonalises every matrix by an SVD first."""
+    cb = np.hypot(R[:, 0, 0], R[:, 0, 1])
+    lock = cb < 1e-7
+    a0 = np.where(lock, np.arctan2(R[:, 2, 1], R[:, 1, 1]), np.arctan2(-R[:, 1, 2], R[:, 2, 2]))
+    a1 = np.arctan2(R[:, 0, 2], cb)
+    a2 = np.where(lock, 0.0, np.arctan2(-R[:, 0, 1], R[:, 0, 0]))
+    return np.stack([a0, a1, a2], axis=1)
 
 
 def _single_axis(axis: np.ndarray, R: np.ndarray, lower: float, upper: float) -> np.ndarray:
