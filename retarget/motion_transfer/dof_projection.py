@@ -185,9 +185,16 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
     first = np.abs(_wrapped(C[:, 0])).sum(axis=1) + far[0]
     dist = np.abs(_wrapped(C[:, None, 1:] - C[None, :, :-1])).sum(axis=-1)  # (S_now, S_before, F-1)
     dist = np.transpose(dist, (2, 0, 1)) + far[1:, :, None]  # (F-1, S_now, S_before)
+    S = C.shape[0]
+    table = dist.tolist()  # plain lists: a per-frame np.argmin over a handful of values costs more than the maths
+    out = choice.tolist()
     for f in np.flatnonzero(ties).tolist():
-        choice[f] = int(np.argmin(first)) if f == 0 else int(np.argmin(dist[f - 1, :, choice[f - 1]]))
-    return choice
+        if f == 0:
+            out[0] = int(np.argmin(first))
+        else:
+            rows, prev = table[f - 1], out[f - 1]
+            out[f] = min(range(S), key=lambda s, rows=rows, prev=prev: rows[s][prev])
+    return np.asarray(out, dtype=choice.dtype)
 
 
 def _cost(axes: np.ndarray, q: np.ndarray, R_des: np.ndarray) -> np.ndarray:

@@ -273,20 +273,22 @@ def _transfer_humanoid(motion: Motion, mapping: JointMapping, tgt_sites: tuple, 
     plan = plan_contacts(mapping, align, fk_s, rate, source_sites=src_sites, target_sites=tgt_sites,
                          level_feet=level_feet, scale=scale, options=options.contact,
                          creep_speed=options.creep_speed, given=given)
-    offset = vertical_offset(plan, forward_kinematics(tgt, q)) if options.floor_offset else 0.0
+    fk_naive = forward_kinematics(tgt, q)
+    offset = vertical_offset(plan, fk_naive) if options.floor_offset else 0.0
     if offset:
         q = place_root(tgt, q, pt, pelvis_path + np.array([0.0, 0.0, offset]))
+        fk_naive = forward_kinematics(tgt, q)
     naive = q.copy()
 
     hand_points, hand_targets = _hand_targets(mapping, fk_s, scale, offset) if options.hands else ((), None)
     ik_stats = {"frames_solved": 0, "failures": 0}
     if options.contacts and (plan.points or hand_points):
-        q, ik_stats = _hold(tgt, naive, plan, rate, options, hand_points, hand_targets)
+        q, ik_stats = _hold(tgt, naive, fk_naive, plan, rate, options, hand_points, hand_targets)
 
     out = Motion(tgt, q, rate, {"source": src.name, "retargeted_from": motion.meta.get("source_path", src.name)})
     naive_motion = Motion(tgt, naive, rate, dict(out.meta))
-    report = _report(motion, out, naive_motion, mapping, align, G, plan.points, plan.contacts, fk_s, scale,
-                     offset, ik_stats)
+    report = _report(motion, out, naive_motion, fk_naive, mapping, align, G, plan.points, plan.contacts, fk_s,
+                     scale, offset, ik_stats)
     return TransferResult(out, report, plan.contacts, plan.points, naive_motion)
 
 
@@ -321,12 +323,13 @@ def _hand_targets(mapping: JointMapping, fk_s: np.ndarray, scale: float, offset:
     return tuple(pts), (np.stack(tg, axis=1) if tg else None)
 
 
-def _hold(tgt: Skeleton, naive: np.ndarray, plan: ContactPlan, rate: float, options: TransferOptions,
-          hand_points: tuple, hand_targets: np.ndarray | None) -> tuple[np.ndarray, dict]:
-    """The contact IK over all frames: plan's contacts held, soles above the floor, hands if asked."""
+def _hold(tgt: Skeleton, naive: np.ndarray, fk_naive: np.ndarray, plan: ContactPlan, rate: float,
+          options: TransferOptions, hand_points: tuple, hand_targets: np.ndarray | None) -> tuple[np.ndarray, dict]:
+    """The contact IK over all frames: plan's contacts held, soles above the floor, hands if asked
+    (``fk_naive (F, J, 4, 4)``: the world transforms of ``naive``)."""
     F = naive.shape[0]
     points = tuple(plan.points) + tuple(hand_points)
-    x = point_positions(forward_kinematics(tgt, naive), points)
+    x = point_positions(fk_naive, points)
     P, Pf = len(points), len(plan.points)
     targets, weights = x.copy(), np.zeros((F, P, 3))
     if Pf:
@@ -352,11 +355,11 @@ def _hold(tgt: Skeleton, naive: np.ndarray, plan: ContactPlan, rate: float, opti
     return q, stats
 
 
-def _report(src_motion: Motion, out: Motion, naive: Motion, mapping: JointMapping, align: RestAlignment,
-            G: np.ndarray, points: tuple, contacts: np.ndarray, fk_s: np.ndarray, scale: float, offset: float,
-            ik_stats: dict) -> dict:
+def _report(src_motion: Motion, out: Motion, naive: Motion, fk_n: np.ndarray, mapping: JointMapping,
+            align: RestAlignment, G: np.ndarray, points: tuple, contacts: np.ndarray, fk_s: np.ndarray, scale: float,
+            offset: float, ik_stats: dict) -> dict:
     tgt = out.skeleton
-    fk_t, fk_n = out.world_transforms(), naive.world_transforms()
+    fk_t = out.world_transforms()
     x_t, x_n = point_positions(fk_t, points), point_positions(fk_n, points)
     skate, skate_n = mm.foot_skating(x_t, contacts), mm.foot_skating(x_n, contacts)
     # end effectors (wrists, ankles, head) against the source's, scaled like the root
