@@ -105,7 +105,8 @@ def speed(demo_dir: str | None) -> dict:
                        "penetration_mm": rep["floor_penetration_mm"], "violations": rep["limit_violations"],
                        "jitter": rep["jitter"], "ik": rep["ik"]}
         r = out[method]
-        print(f"walk -> game {method:5s}: {r['seconds']:.3f} s, {r['frames_per_second']:.0f} frames/s, skating "
+        print(f"walk -> game {method:5s}: {r['seconds']:.3f} s, {r['frames_per_second']:.0f} frames/s (contact IK "
+              f"{r['ik']['seconds']:.3f} s, {walk.n_frames / r['ik']['seconds']:.0f} frames/s), skating "
               f"{r['skating_mm']:.4f} mm (max {r['skating_max_mm']:.4f}), penetration {r['penetration_mm']:.2e} mm, "
               f"{r['violations']} violations, IK {r['ik']}")
     out["speedup"] = out["ipopt"]["seconds"] / out["lm"]["seconds"]

@@ -38,6 +38,7 @@ root scaled, as most tools produce it.
 
 from __future__ import annotations
 
+import time
 from collections.abc import Sequence
 from dataclasses import replace
 
@@ -346,8 +347,10 @@ def _hold(tgt: Skeleton, naive: np.ndarray, fk_naive: np.ndarray, plan: ContactP
     ik = PointIK(tgt, [p.joint for p in points], [p.offset for p in points],
                  w_ref=correction_weights(tgt, size), w_smooth=smoothing_weight(rate, options.smooth_time),
                  method=options.ik_method)
+    t0 = time.perf_counter()
     q, stats = solve_frames(ik, naive, targets=targets, w_target=weights, z_lower=z_lower,
                             z_upper=np.full((F, P), np.inf))
+    stats["seconds"] = time.perf_counter() - t0
     stats["method"] = options.ik_method
     stats["ipopt_fallbacks"] = ik.fallbacks
     rot = tgt.dof_is_rotation
