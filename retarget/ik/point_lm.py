@@ -29,9 +29,9 @@ scaled skeleton of the same rig reuses the library::
 Shapes: ``q``, ``delta_prev``, ``w_ref``, ``lower``, ``upper (n,)``; ``q_ref (D,)``; ``targets``,
 ``w_target``, ``x (3, P)`` (the memory layout of a C-ordered ``(P, 3)`` array); ``z_bound (P,)``
 metres (finite), ``active (P,)`` 1 where the point is held at its bound, else 0;
-``joint_offsets (3, J)``; ``point_offsets (3, P)`` metres; the rest scalars. The step is the marker IK's (:func:`retarget.ik.symbolic.ik_step_function`): Marquardt
-damping ``μ·diag(H)``, an active set for variables on a bound pushed outwards, LDLᵀ leaves first,
-a clip into the bounds.
+``joint_offsets (3, J)``; ``point_offsets (3, P)`` metres; the rest scalars. The step is the marker
+IK's (:func:`retarget.ik.symbolic.ik_step_function`): Marquardt damping ``μ·diag(H)``, an active set
+for variables on a bound pushed outwards, LDLᵀ leaves first, a clip into the bounds.
 """
 
 from __future__ import annotations
@@ -67,8 +67,8 @@ def point_structure_key(skeleton: Skeleton, point_joints: np.ndarray, free: np.n
 def point_symbolic_functions(skeleton: Skeleton, point_joints: np.ndarray, free: np.ndarray) -> list[ca.Function]:
     """``[point_step, point_cost]`` as SX functions (see the module docstring)."""
     pj = [int(j) for j in point_joints]
-    free = [int(i) for i in free]
-    P, D, n = len(pj), skeleton.n_dofs, len(free)
+    dofs = [int(i) for i in free]
+    P, D, n = len(pj), skeleton.n_dofs, len(dofs)
     sym = ca.SX.sym
     q, q_ref, delta_prev = sym("q", n), sym("q_ref", D), sym("delta_prev", n)
     targets, w_target = sym("targets", 3, P), sym("w_target", 3, P)
@@ -78,14 +78,14 @@ def point_symbolic_functions(skeleton: Skeleton, point_joints: np.ndarray, free:
     joint_offsets, point_offsets = sym("joint_offsets", 3, skeleton.n_joints), sym("point_offsets", 3, P)
 
     full = [q_ref[i] for i in range(D)]
-    for k, i in enumerate(free):
+    for k, i in enumerate(dofs):
         full[i] = q[k]
     fk = forward_kinematics_sx(skeleton, ca.vertcat(*full), joint_offsets)
     x = ca.horzcat(*[ca.mtimes(fk.rotations[j], point_offsets[:, p]) + fk.origins[j] for p, j in enumerate(pj)])
     # the moving-axis Jacobian (3P, n), point-major rows like vec(x)
     jac = ca.SX(3 * P, n)
     for p, j in enumerate(pj):
-        for k, i in enumerate(free):
+        for k, i in enumerate(dofs):
             if skeleton.ancestors[j, skeleton.dof_joint[i]]:
                 axis = fk.dof_axes[i]
                 jac[3 * p:3 * p + 3, k] = ca.cross(axis, x[:, p] - fk.dof_pivots[i]) \
@@ -94,7 +94,7 @@ def point_symbolic_functions(skeleton: Skeleton, point_joints: np.ndarray, free:
     held = ca.vec(ca.vertcat(ca.SX.zeros(2, P), active.T))  # (3P,): the z rows of the held points
     residual = ca.vec(x - targets)
     w = ca.vec(w_target)
-    delta = q - q_ref[free]
+    delta = q - q_ref[dofs]
     change = delta - delta_prev
     cost = ca.dot(w_ref, delta ** 2) + w_smooth * ca.sumsqr(change) + ca.dot(w, residual ** 2) \
         + w_floor * ca.sumsqr(violation)
