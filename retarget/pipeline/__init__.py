@@ -8,26 +8,32 @@
   :mod:`~retarget.pipeline.demo_report`.
 """
 
-from retarget.pipeline.batch import BatchSummary, ClipJob, discover_clips, run_batch
-from retarget.pipeline.demo import DemoOptions, run_demo
-from retarget.pipeline.resolve import (
-    capture_rig,
-    load_template,
-    parse_size,
-    resolve_target,
-)
-from retarget.pipeline.stages import (
-    LOWPASS_HZ,
-    calibrate_subject,
-    fit_capture,
-    keys_for_motion,
-    keys_for_transfer,
-    process_clip,
-    render_preview,
-    smooth_fit,
-    transfer_motion,
-    write_json,
-)
+from mocap.lazy_exports import lazy_getattr
+
+#: public name -> module that defines it, imported on first use: a command that needs only
+#: ``resolve`` (transfer, fit, keys) must not pay for the demo's synthesis (SciPy), the renderer or Dask
+_EXPORTS = {
+    "BatchSummary": "retarget.pipeline.batch",
+    "ClipJob": "retarget.pipeline.batch",
+    "discover_clips": "retarget.pipeline.batch",
+    "run_batch": "retarget.pipeline.batch",
+    "DemoOptions": "retarget.pipeline.demo",
+    "run_demo": "retarget.pipeline.demo",
+    "capture_rig": "retarget.pipeline.resolve",
+    "load_template": "retarget.pipeline.resolve",
+    "parse_size": "retarget.pipeline.resolve",
+    "resolve_target": "retarget.pipeline.resolve",
+    "LOWPASS_HZ": "retarget.pipeline.stages",
+    "calibrate_subject": "retarget.pipeline.stages",
+    "fit_capture": "retarget.pipeline.stages",
+    "keys_for_motion": "retarget.pipeline.stages",
+    "keys_for_transfer": "retarget.pipeline.stages",
+    "process_clip": "retarget.pipeline.stages",
+    "render_preview": "retarget.pipeline.stages",
+    "smooth_fit": "retarget.pipeline.stages",
+    "transfer_motion": "retarget.pipeline.stages",
+    "write_json": "retarget.pipeline.stages",
+}
 
 __all__ = [
     "LOWPASS_HZ",
@@ -51,3 +57,9 @@ __all__ = [
     "transfer_motion",
     "write_json",
 ]
+
+__getattr__ = lazy_getattr(__name__, _EXPORTS, globals())
+
+
+def __dir__() -> list[str]:
+    return sorted(__all__)
