@@ -215,6 +215,64 @@ def _check_curves(curves: str) -> None:
         raise SpecificationError(f"curves must be one of {', '.join(CURVES)}, got {curves!r}")
 
 
+def _scene_nodes(sk, nodes: list[dict], rest_quat: np.ndarray, root_R: np.ndarray) -> list:
+    """The glTF nodes: a Y-up root node, then one node per :func:`node_layout` entry with its rest TRS.
+
+    Only a joint's first node carries the joint's offset and rest rotation; the extra nodes of a joint
+    with several rotation channels start at identity."""
+    import pygltflib as g
+
+    gnodes = [g.Node(name=ROOT_NODE_NAME, rotation=[float(v) for v in _quat_from_matrix(root_R)], children=[])]
+    for n, nd in enumerate(nodes):
+        j = nd["joint"]
+        node = g.Node(name=nd["name"], children=[])
+        if nd["first"]:
+            node.translation = [float(v) for v in sk.offsets[j]]
+            node.rotation = [float(v) for v in rest_quat[j]]
+        gnodes.append(node)
+        parent = 0 if nd["parent"] < 0 else nd["parent"] + 1
+        gnodes[parent].children.append(n + 1)
+    for node in gnodes:
+        if not node.children:
+            node.children = None
+    return gnodes
+
+
+def _skinned_bone_mesh(sk, nodes: list[dict], root_R: np.ndarray, blob: _Blob, gnodes: list):
+    """``(meshes, skins, materials, scene_nodes)`` of the bone mesh skinned to the nodes.
+
+    Appends the mesh's buffers to ``blob`` and its node to ``gnodes``; a one-joint skeleton or one
+    without bones to draw gets no mesh (the scene is then the root node alone)."""
+    import pygltflib as g
+
+    meshes: list = []
+    skins: list = []
+    materials: list = []
+    scene_nodes = [0]
+    if sk.n_joints <= 1:
+        return meshes, skins, materials, scene_nodes
+    G = _rest_globals(sk, nodes, root_R)
+    P, Jn, Wt, idx = _bone_mesh(sk, nodes, G)
+    if not idx.size:
+        return meshes, skins, materials, scene_nodes
+    pos_acc = blob.add(P, kind="VEC3", target=_ARRAY_BUFFER, minmax=True)
+    jnt_acc = blob.add(Jn, kind="VEC4", component=_USHORT, target=_ARRAY_BUFFER)
+    wgt_acc = blob.add(Wt, kind="VEC4", target=_ARRAY_BUFFER)
+    idx_acc = blob.add(idx, kind="SCALAR", component=_USHORT if P.shape[0] < 65535 else _UINT,
+                       target=_ELEMENT_ARRAY_BUFFER)
+    ibm = np.linalg.inv(G)  # (N, 4, 4), column-major in the file
+    ibm_acc = blob.add(np.transpose(ibm, (0, 2, 1)), kind="MAT4")
+    meshes.append(g.Mesh(name="bones", primitives=[g.Primitive(
+        attributes=g.Attributes(POSITION=pos_acc, JOINTS_0=jnt_acc, WEIGHTS_0=wgt_acc), indices=idx_acc,
+        material=0)]))
+    materials.append(_bone_material())
+    skins.append(g.Skin(name=sk.name, inverseBindMatrices=ibm_acc, skeleton=0,
+                        joints=[n + 1 for n in range(len(nodes))]))
+    gnodes.append(g.Node(name="bones", mesh=0, skin=0))
+    scene_nodes.append(len(gnodes) - 1)
+    return meshes, skins, materials, scene_nodes
+
+
 def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | None = None, curves: str = "readers",
                   reader_tolerance: float = READER_TOLERANCE):
     """The glTF of ``obj``: ``(pygltflib.GLTF2, buffer bytes)``; the buffer is not attached yet.
@@ -242,20 +300,7 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
         raise SpecificationError("cubic keys without tangents cannot be written as CUBICSPLINE")
     rest_quat = _quat_from_matrix(np.array(sk.rest_rotations))  # (J, 4)
 
-    # --- nodes with their rest-pose TRS ---------------------------------------------------------
-    gnodes = [g.Node(name=ROOT_NODE_NAME, rotation=[float(v) for v in _quat_from_matrix(root_R)], children=[])]
-    for n, nd in enumerate(nodes):
-        j = nd["joint"]
-        node = g.Node(name=nd["name"], children=[])
-        if nd["first"]:
-            node.translation = [float(v) for v in sk.offsets[j]]
-            node.rotation = [float(v) for v in rest_quat[j]]
-        gnodes.append(node)
-        parent = 0 if nd["parent"] < 0 else nd["parent"] + 1
-        gnodes[parent].children.append(n + 1)
-    for node in gnodes:
-        if not node.children:
-            node.children = None
+    gnodes = _scene_nodes(sk, nodes, rest_quat, root_R)
 
     # --- animation -----------------------------------------------------------------------------
     samplers, channels = [], []
@@ -331,28 +376,8 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
         animations.append(g.Animation(name=name or sk.name, samplers=samplers, channels=channels,
                                       extras={"key_frames": [int(f) for f in key_frames]}))
 
-    # --- skinned bone mesh ---------------------------------------------------------------------
-    meshes, skins, materials = [], [], []
-    scene_nodes = [0]
-    if mesh and sk.n_joints > 1:
-        G = _rest_globals(sk, nodes, root_R)
-        P, Jn, Wt, idx = _bone_mesh(sk, nodes, G)
-        if idx.size:
-            pos_acc = blob.add(P, kind="VEC3", target=_ARRAY_BUFFER, minmax=True)
-            jnt_acc = blob.add(Jn, kind="VEC4", component=_USHORT, target=_ARRAY_BUFFER)
-            wgt_acc = blob.add(Wt, kind="VEC4", target=_ARRAY_BUFFER)
-            idx_acc = blob.add(idx, kind="SCALAR", component=_USHORT if P.shape[0] < 65535 else _UINT,
-                               target=_ELEMENT_ARRAY_BUFFER)
-            ibm = np.linalg.inv(G)  # (N, 4, 4), column-major in the file
-            ibm_acc = blob.add(np.transpose(ibm, (0, 2, 1)), kind="MAT4")
-            meshes.append(g.Mesh(name="bones", primitives=[g.Primitive(
-                attributes=g.Attributes(POSITION=pos_acc, JOINTS_0=jnt_acc, WEIGHTS_0=wgt_acc), indices=idx_acc,
-                material=0)]))
-            materials.append(_bone_material())
-            skins.append(g.Skin(name=sk.name, inverseBindMatrices=ibm_acc, skeleton=0,
-                                joints=[n + 1 for n in range(len(nodes))]))
-            gnodes.append(g.Node(name="bones", mesh=0, skin=0))
-            scene_nodes.append(len(gnodes) - 1)
+    meshes, skins, materials, scene_nodes = _skinned_bone_mesh(sk, nodes, root_R, blob, gnodes) if mesh \
+        else ([], [], [], [0])
 
     doc = g.GLTF2(
         asset=g.Asset(version="2.0", generator="mocap-retarget mocap.io.gltf", extras=extras),
