@@ -62,7 +62,7 @@ def test_the_fit_imports_as_written(blender, fit, tmp_path):
 
 @pytest.mark.parametrize("rig", TARGET_RIGS)
 def test_transfers_to_built_in_rigs_import_as_written(blender, fit, rig, tmp_path):
-    from retarget.transfer import transfer
+    from retarget.motion_transfer import transfer
 
     motion = transfer(fit, rig).motion
     assert blender_head_error(blender, motion, tmp_path / f"walk_{rig}.bvh") <= HEAD_TOL_M
@@ -70,7 +70,7 @@ def test_transfers_to_built_in_rigs_import_as_written(blender, fit, rig, tmp_pat
 
 @pytest.mark.parametrize("name", sorted(REAL_BVH))
 def test_transfers_to_real_bvh_skeletons_import_as_written(blender, fit, name, tmp_path):
-    from retarget.transfer import transfer
+    from retarget.motion_transfer import transfer
 
     target = load(REAL_BVH[name], **({"units": BVH_UNITS[name]} if name in BVH_UNITS else {}))
     target = Motion(target.skeleton, target.q[:240], target.rate, dict(target.meta))  # its standing frames

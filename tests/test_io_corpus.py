@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from mocap.errors import FormatError, FormatWarning
+from mocap.errors import FormatError, MocapWarning
 from mocap.io import c3d, trc
 
 pytestmark = pytest.mark.slow
@@ -41,7 +41,8 @@ def _read_quietly(module, path: Path, **options):
     with warnings.catch_warnings(record=True) as caught:
         warnings.simplefilter("always")
         t = module.read(path, **options)
-    assert all(isinstance(w.message, FormatWarning) for w in caught), [str(w.message) for w in caught]
+    # the project's own warnings (a file's disagreements, a frame guess) are expected; nothing else may leak
+    assert all(isinstance(w.message, MocapWarning) for w in caught), [str(w.message) for w in caught]
     return t, [str(w.message) for w in caught]
 
 

@@ -45,13 +45,18 @@ PROCESSORS = {84: "Intel", 85: "DEC", 86: "MIPS"}
 
 
 def _float32(raw: bytes, proc: int) -> np.ndarray:
-    """float32 values of ``raw`` in the processor's format (DEC F-floats converted to IEEE)."""
-    raw = raw[:len(raw) // 4 * 4]
-    if proc == 85:
-        from c3d.c3d import DEC_to_IEEE_BYTES
+    """The float32 values of ``raw`` in the processor's format (DEC F-floats converted to IEEE), as float64.
 
-        return np.asarray(DEC_to_IEEE_BYTES(raw), dtype=np.float32).reshape(-1)
-    return np.frombuffer(raw, dtype=">f4" if proc == 86 else "<f4")
+    Corrupt bytes make values float32 cannot hold (DEC) or signalling NaNs (IEEE), whose conversion
+    raises numpy's "invalid value" warning: they become inf/NaN quietly here, and the checks of each
+    value report them with the file and the place."""
+    raw = raw[:len(raw) // 4 * 4]
+    with np.errstate(invalid="ignore", over="ignore"):
+        if proc == 85:
+            from c3d.c3d import DEC_to_IEEE_BYTES
+
+            return np.asarray(DEC_to_IEEE_BYTES(raw), dtype=np.float32).reshape(-1).astype(float)
+        return np.frombuffer(raw, dtype=">f4" if proc == 86 else "<f4").astype(float)
 
 
 @dataclass(frozen=True)
@@ -126,7 +131,7 @@ class ParameterSection:
             return np.frombuffer(p.raw, dtype="u1" if unsigned else "i1").astype(np.int64)
         if p.bytes_per_element == 4:
             with np.errstate(all="ignore"):
-                f = _float32(p.raw, self.processor).astype(float)
+                f = _float32(p.raw, self.processor)
                 ok = np.isfinite(f) & (np.abs(f) < 2.0**62)
                 return np.where(ok, np.rint(np.where(ok, f, 0.0)), 0).astype(np.int64)
         return None
@@ -137,7 +142,7 @@ class ParameterSection:
         if p is None or not p.raw:
             return None
         if p.bytes_per_element == 4:
-            return _float32(p.raw, self.processor).astype(float)
+            return _float32(p.raw, self.processor)
         i = self.ints(key)
         return None if i is None else i.astype(float)
 
