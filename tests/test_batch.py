@@ -82,7 +82,8 @@ def test_kill_and_resume(tmp_path):
     assert 2 <= len(finished) < 6, "the kill should land halfway"
     subprocess.run(cmd, check=False, timeout=600)
     jobs = discover_clips([str(tmp_path / "in")], out, target="humanoid_robot", steps=STEPS,
-                          options={"tolerance_mm": 10.0, "size": "640x360", "rig": "human", "markerset": None})
+                          options={"tolerance_mm": 10.0, "size": "640x360", "rig": "human", "markerset": None,
+                                   "clean": False})
     assert all(is_complete(j, clip_hash(j)) for j in jobs)
     for name, mtime in finished.items():  # finished before the kill: not redone
         assert (out / name / "status.json").stat().st_mtime_ns == mtime
