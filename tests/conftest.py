@@ -65,24 +65,31 @@ def chromium_executable() -> str | None:
 
 
 @pytest.fixture(scope="session")
-def chromium():
-    """A headless Playwright ``Browser`` running the system Chromium (autoplay allowed)."""
-    exe = chromium_executable()
-    if exe is None:
-        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium; ./dev.sh setup does it)")
+def playwright_driver():
+    """The one Playwright (sync API) of the session: a second ``sync_playwright()`` cannot start while
+    one is open, so every browser fixture launches its browser from this one."""
     try:
         from playwright.sync_api import sync_playwright
     except ImportError:
         pytest.skip("the playwright Python package is not installed (pip install playwright)")
+    with sync_playwright() as p:
+        yield p
+
+
+@pytest.fixture(scope="session")
+def chromium(playwright_driver):
+    """A headless Playwright ``Browser`` running the system Chromium (autoplay allowed)."""
+    exe = chromium_executable()
+    if exe is None:
+        pytest.skip("Debian's chromium is not installed (apt-get install -y chromium; ./dev.sh setup does it)")
     args = ["--autoplay-policy=no-user-gesture-required"]
     if os.geteuid() == 0:  # Chromium refuses to start its sandbox as root
         args.append("--no-sandbox")
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=exe, args=args, headless=True)
-        try:
-            yield browser
-        finally:
-            browser.close()
+    browser = playwright_driver.chromium.launch(executable_path=exe, args=args, headless=True)
+    try:
+        yield browser
+    finally:
+        browser.close()
 
 
 class _QuietHandler(http.server.SimpleHTTPRequestHandler):
@@ -194,12 +201,8 @@ VIEWER_CHROMIUM_ARGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader"
 
 
 @pytest.fixture(scope="session")
-def viewer_browser():
-    """A headless chromium (``$VIEWER_CHROMIUM`` or ``chromium`` on the PATH) under playwright, per session."""
-    try:
-        from playwright.sync_api import sync_playwright
-    except ImportError:
-        pytest.skip("the playwright package is not installed (pip install playwright; no browser download needed)")
+def viewer_browser(playwright_driver):
+    """A headless chromium (``$VIEWER_CHROMIUM`` or ``chromium`` on the PATH) for the viewer's WebGL pages."""
     exe = os.environ.get("VIEWER_CHROMIUM") or shutil.which("chromium") or shutil.which("chromium-browser")
     if not exe:
         pytest.skip("no chromium executable (apt-get install chromium, or set VIEWER_CHROMIUM)")
@@ -209,9 +212,10 @@ def viewer_browser():
         find_three()
     except ViewerError as exc:
         pytest.skip(f"three.js is not installed: {exc}")
-    with sync_playwright() as p:
-        browser = p.chromium.launch(executable_path=exe, args=list(VIEWER_CHROMIUM_ARGS))
+    browser = playwright_driver.chromium.launch(executable_path=exe, args=list(VIEWER_CHROMIUM_ARGS))
+    try:
         yield browser
+    finally:
         browser.close()
 
 
