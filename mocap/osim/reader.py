@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from mocap.errors import FormatError
+from mocap.io.textfile import read_source
 from mocap.osim.frames import FrameTable
 from mocap.osim.function_xml import find_function, read_function
 from mocap.osim.joint_xml import joint_axes, motion_types, read_coordinate
@@ -27,12 +28,7 @@ __all__ = ["parse_osim", "read_marker_set", "read_osim"]
 
 def read_osim(path: str | Path) -> OsimModel:
     """Read an ``.osim`` file."""
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise FormatError(path, None, f"cannot read the file: {exc.strerror or exc}") from None
-    return parse_osim(data, source=path)
+    return parse_osim(read_source(path), source=Path(path))
 
 
 def parse_osim(data: bytes, *, source: str | Path | None = None) -> OsimModel:
@@ -209,9 +205,7 @@ def read_marker_set(path: str | Path) -> list[Marker]:
     ``<socket_parent_frame>/bodyset/NAME</socket_parent_frame>``; locations in the body's frame)."""
     where = Where(path)
     try:
-        root = ET.fromstring(Path(path).read_bytes())
-    except OSError as exc:
-        raise FormatError(path, None, f"cannot read the file: {exc.strerror or exc}") from None
+        root = ET.fromstring(read_source(path))
     except ET.ParseError as exc:
         raise FormatError(path, f"line {exc.position[0]}", f"not well-formed XML: {exc}") from None
     ms = root if root.tag == "MarkerSet" else root.find("MarkerSet")

@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from mocap.atomic import atomic_write_bytes
-from mocap.errors import FormatError
+from mocap.io.textfile import read_source
 from mocap.osim.frames import FrameTable, join_path
 from mocap.osim.function_xml import FUNCTION_TAGS
 from mocap.osim.model import Marker
@@ -148,8 +148,4 @@ def scaled_osim_bytes(source: bytes, factors: Mapping[str, np.ndarray], *, marke
 def write_scaled_osim(source_path: str | Path, output: str | Path, factors: Mapping[str, np.ndarray],
                       **options) -> None:
     """Read ``source_path``, scale it (see :func:`scaled_osim_bytes`) and write ``output`` atomically."""
-    try:
-        data = Path(source_path).read_bytes()
-    except OSError as exc:
-        raise FormatError(source_path, None, f"cannot read the file: {exc.strerror or exc}") from None
-    atomic_write_bytes(output, scaled_osim_bytes(data, factors, path=source_path, **options))
+    atomic_write_bytes(output, scaled_osim_bytes(read_source(source_path), factors, path=source_path, **options))

@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 
 from mocap.errors import FormatError
+from mocap.io.textfile import read_source
 from mocap.osim.xmltext import Where, child_text, flag, floats
 from retarget.opensim.setup import CoordinateTask, read_tasks, setup_file
 
@@ -51,12 +52,7 @@ class ScaleSetup:
 
 
 def read_scale_setup(path: str | Path) -> ScaleSetup:
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise FormatError(path, None, f"cannot read the file: {exc.strerror or exc}") from None
-    return parse_scale_setup(data, source=path)
+    return parse_scale_setup(read_source(path), source=Path(path))
 
 
 def _range(el: ET.Element, where: Where) -> tuple[float, float] | None:

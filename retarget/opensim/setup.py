@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from mocap.errors import FormatError
+from mocap.io.textfile import read_source
 from mocap.osim.xmltext import Where, child_text, flag, floats
 
 __all__ = ["VALUE_TYPES", "CoordinateTask", "IKSetup", "parse_ik_setup", "read_ik_setup", "read_tasks", "setup_file"]
@@ -59,12 +60,7 @@ class IKSetup:
 
 
 def read_ik_setup(path: str | Path) -> IKSetup:
-    path = Path(path)
-    try:
-        data = path.read_bytes()
-    except OSError as exc:
-        raise FormatError(path, None, f"cannot read the file: {exc.strerror or exc}") from None
-    return parse_ik_setup(data, source=path)
+    return parse_ik_setup(read_source(path), source=Path(path))
 
 
 def setup_file(element: ET.Element, tag: str, where: Where, folder: Path) -> Path | None:
