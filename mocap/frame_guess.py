@@ -38,7 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from mocap.units import UP_AXES, zup_from_up
+from mocap.units import UP_AXES, up_option, zup_from_up
 
 __all__ = ["CANDIDATE_UNITS", "LANDMARK_TOKENS", "FrameGuess", "guess_capture_frame", "guess_skeleton_frame",
            "landmark_class", "upright_problem"]
@@ -357,7 +357,7 @@ def upright_problem(positions: np.ndarray, names: Sequence[str], *, read_up: str
     file_vec = zup_from_up(read_up).T @ _AXIS_VECTORS[g.up]
     file_up = max(UP_AXES, key=lambda u: float(file_vec @ _AXIS_VECTORS[u]))
     return (f"the capture does not stand up as read ({read_up} up): the markers look {file_up} up in the file "
-            f"({'; '.join(g.evidence[:2])}); read it with --up {file_up}")
+            f"({'; '.join(g.evidence[:2])}); read it with {up_option(file_up)}")
 
 
 def _guessed(fn, *args, **kwargs) -> FrameGuess:

@@ -6,7 +6,7 @@ import numpy as np
 
 from mocap.errors import SpecificationError
 
-__all__ = ["METRES_PER_UNIT", "UP_AXES", "YUP_FROM_ZUP", "ZUP_FROM_YUP", "metres_per_unit", "zup_from_up"]
+__all__ = ["METRES_PER_UNIT", "UP_AXES", "YUP_FROM_ZUP", "ZUP_FROM_YUP", "metres_per_unit", "up_option", "zup_from_up"]
 
 #: How many metres one file unit is.
 METRES_PER_UNIT = {"m": 1.0, "mm": 1e-3, "cm": 1e-2, "dm": 0.1, "in": 0.0254, "ft": 0.3048,
@@ -48,3 +48,9 @@ def zup_from_up(up: str) -> np.ndarray:
     if up in _ZUP_FROM:
         return _ZUP_FROM[up].copy()
     raise SpecificationError(f"unsupported up axis {up!r}; use one of {', '.join(UP_AXES)}")
+
+
+def up_option(up: str) -> str:
+    """The command-line option that reads a file with up axis ``up``: ``--up Z``, or ``--up=-Y`` for a
+    negative axis (argparse takes a separate ``-Y`` for an option of its own)."""
+    return f"--up={up}" if up.startswith("-") else f"--up {up}"

@@ -203,3 +203,23 @@ def test_summary_is_json_safe_and_tolerates_odd_metadata():
     assert s["gaps"] == {"a": {"missing": 3, "gaps": 2, "longest": 2}}
     count, longest = gap_runs(t.missing)
     assert count.tolist() == [2, 0] and longest.tolist() == [2, 0]
+
+
+def test_every_up_axis_the_readers_take_is_an_option_and_a_negative_one_parses(capsys, tmp_path):
+    """The CLI offers the readers' six signed axes, and ``--up=-Y`` (what the warnings suggest) reads the
+    file as the library does: the -Y read is the Y read turned upside down."""
+    from mocap.units import UP_AXES, up_option
+    from retarget.cli.options import UP_CHOICES
+
+    assert UP_CHOICES == (*UP_AXES, "auto")
+    assert up_option("-Y") == "--up=-Y" and up_option("Z") == "--up Z"
+    src = REAL / "trc" / "opensim_subject01_walk1.trc"
+    for up in ("Y", "-Y"):
+        code, _, err = run(capsys, "convert", src, tmp_path / f"walk{up}.trc", f"--input-up={up}")
+        assert code == 0, err
+    y = load(tmp_path / "walkY.trc")
+    from mocap.errors import FrameWarning
+
+    with pytest.warns(FrameWarning, match="read it with --up=-Y"):  # written upside down, and said so
+        neg = load(tmp_path / "walk-Y.trc")
+    np.testing.assert_allclose(neg.positions[..., 2], -y.positions[..., 2], atol=1e-9)

@@ -13,7 +13,7 @@ import numpy as np
 
 from mocap.errors import SpecificationError
 from mocap.frame_guess import FrameGuess, guess_capture_frame
-from mocap.units import UP_AXES, metres_per_unit, zup_from_up
+from mocap.units import UP_AXES, metres_per_unit, up_option, zup_from_up
 
 __all__ = ["UNIT_NAMES", "frame_notes", "guess_up", "resolve_units", "resolve_up"]
 
@@ -68,7 +68,7 @@ def frame_notes(g: FrameGuess, *, up: str, metres_per_unit: float, guessed: bool
     notes: list[str] = []
     if g.up_confidence >= 0.5 and g.up != up:
         notes.append(f"read as {up} up, but the data look {g.up} up ({'; '.join(g.evidence)}); "
-                     f"if the figure lies on its side, read it with --up {g.up}")
+                     f"if the figure lies on its side, read it with {up_option(g.up)}")
     if g.units_confidence >= 0.5 and g.units is not None and not math.isclose(g.metres_per_unit, metres_per_unit,
                                                                               rel_tol=1e-6):
         notes.append(f"read in units of {metres_per_unit:g} m, which makes the figure "

@@ -11,6 +11,7 @@ from mocap.io.mot import CoordinateTable
 from mocap.markers import Trajectories
 from mocap.motion import Motion
 from mocap.sample_validity import detect_invalid_samples
+from mocap.units import up_option
 
 __all__ = ["format_summary", "gap_runs", "summarize"]
 
@@ -181,7 +182,7 @@ def format_summary(s: dict) -> str:
             lines.append(f"  frame       the data look {g['up']} up, {g.get('units') or 'no human-sized unit'} ({level}): "
                          + "; ".join(g.get("evidence", [])))
         if s.get("up_hint"):
-            lines.append(f"  hint        the figure looks {s['up_hint']}-up; pass --up {s['up_hint']} if it lies down")
+            lines.append(f"  hint        the figure looks {s['up_hint']}-up; pass {up_option(s['up_hint'])} if it lies down")
     elif kind == "motion":
         lines.append(f"  joints      {s['n_joints']} ({len(s['end_sites'])} End Sites), {s['n_dofs']} channels: "
                      f"{_names_line(s['names'])}")

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from retarget.cli.options import input_options, units_argument
+from retarget.cli.options import UP_CHOICES, input_options, units_argument
 
 NAME = "convert"
 HELP = "convert between C3D, TRC, BVH (and MOT) files"
@@ -38,7 +38,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--units", type=units_argument, help="output units (default: the format's, see above)")
     parser.add_argument("--up", choices=("Y", "Z"), help="output up axis (default: the format's)")
     parser.add_argument("--input-units", type=units_argument, help="override the input's units")
-    parser.add_argument("--input-up", choices=("Y", "Z", "auto"), help="the input's up axis")
+    parser.add_argument("--input-up", choices=UP_CHOICES, help="the input's up axis")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -132,9 +132,14 @@ def size_argument(text: str) -> tuple[int, int]:
         raise argparse.ArgumentTypeError(str(exc)) from None
 
 
+#: ``--up`` values: :data:`mocap.units.UP_AXES` (written out: that module imports NumPy, which ``--help``
+#: must not wait for; a test keeps the two equal) and ``auto``. A negative axis is given as ``--up=-Y``.
+UP_CHOICES = ("Z", "Y", "X", "-X", "-Y", "-Z", "auto")
+
+
 def add_input_options(parser: argparse.ArgumentParser, *, prefix: str = "", what: str = "the input file") -> None:
     """``--{prefix}up`` and ``--{prefix}units`` for a file the command reads."""
-    parser.add_argument(f"--{prefix}up", choices=("Y", "Z", "auto"),
+    parser.add_argument(f"--{prefix}up", choices=UP_CHOICES,
                         help=f"{what}'s up axis (default: C3D Z, TRC Y, BVH Y; auto guesses from the figure)")
     parser.add_argument(f"--{prefix}units", type=units_argument, metavar="UNITS",
                         help=f"{what}'s units: a name (mm, cm, m, in) or metres per unit (0.05644); "
