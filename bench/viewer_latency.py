@@ -9,6 +9,9 @@ its pose. Per event the page records, with ``performance.now()``:
                 the pose the server returned (request, IK solve, reply, draw);
 - ``presented`` to the next animation frame after that (the compositor has taken the canvas);
 
+and, to show what one canvas update costs the browser, the page's frame interval idle and while it redraws
+the scene every frame;
+
 and, to see where the time goes, ``reply_received`` (event → the pose message arrives), the server's
 own solve time and ``page_draw`` (message → drawn). Printed: median and p95 over ``--events`` events (200), and
 the worst pin error (mm) and limit violations over the drag. The LAST LINE is one JSON object.
@@ -41,6 +44,29 @@ def _project(cam: dict, x: np.ndarray) -> np.ndarray:
     h = P @ V @ np.append(x, 1.0)
     n = h[:3] / h[3]
     return np.array([cam["left"] + (n[0] + 1) / 2 * cam["width"], cam["top"] + (1 - n[1]) / 2 * cam["height"]])
+
+
+FRAME_INTERVALS_JS = """(redraw) => new Promise((done) => {
+  const t = [];
+  function frame() {
+    t.push(performance.now());
+    if (redraw) window.viewer.state.dirty = true;
+    if (t.length < 70) requestAnimationFrame(frame); else done(t.slice(10));
+  }
+  requestAnimationFrame(frame);
+})"""
+
+
+def frame_intervals(page) -> dict:
+    """Median animation-frame interval (ms) of the page idle and while it redraws the scene every frame.
+
+    The second is what one canvas update costs the browser (draw, raster, composite). Without a GPU it is
+    far above the display's 16.7 ms, and it bounds how soon the next frame can show a pose.
+    """
+    out = {}
+    for name, redraw in (("idle_frame_ms", False), ("redraw_frame_ms", True)):
+        out[name] = round(float(np.median(np.diff(page.evaluate(FRAME_INTERVALS_JS, redraw)))), 2)
+    return out
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -104,6 +130,8 @@ def main(argv: list[str] | None = None) -> int:
                 page.mouse.up()
                 page.wait_for_function("!window.viewer.state.inflight && !window.viewer.state.queue.length")
                 final = page.evaluate("window.viewer.state.lastPose[0]")
+                frames = frame_intervals(page)
+                software = page.evaluate("window.viewer.softwareGL")
                 browser.close()
         finally:
             server.stop()
@@ -125,11 +153,15 @@ def main(argv: list[str] | None = None) -> int:
     print(f"during the drag: hand behind its target by median {np.median(lag):.3f} mm (max {lag.max():.3f}), "
           f"pins at most {worst_pin:.6f} mm off, {violations} limit violations; after release "
           f"{final['distance_mm']:.5f} mm; {args.events} events in {wall:.1f} s")
+    print(f"WebGL: {software or 'a GPU'}; redrawing the scene every frame, the page manages a frame every "
+          f"{frames['redraw_frame_ms']:.1f} ms (idle: every {frames['idle_frame_ms']:.1f} ms); a pose is on screen "
+          "at the frame after it is drawn")
     result = {"benchmark": "viewer_latency", "rig": args.rig, "joint": args.joint, "events": len(lat), **stats,
               "max_pin_error_mm": worst_pin, "limit_violations": violations,
               "median_lag_mm": round(float(np.median(lag)), 4),
               "final_distance_mm": round(final["distance_mm"], 5), "final_pin_error_mm": final["pin_error_mm"],
-              "final_violations": final["violations"], "cpus": os.cpu_count(),
+              "final_violations": final["violations"], **frames,
+              "software_gl": software, "cpus": os.cpu_count(),
               "load_average": round(os.getloadavg()[0], 2)}
     print(json.dumps(result))
     return 0

@@ -17,7 +17,24 @@ const state = {
   dirty: true, received: 0, waiters: [],
 };
 
-const renderer = new THREE.WebGLRenderer({ antialias: true, preserveDrawingBuffer: true });
+// Without a GPU (SwiftShader, llvmpipe) every multisample and every triangle is paid on the CPU: a
+// redraw of this scene at 1280x720 took ~60 ms there with 4x MSAA and 16x12 spheres, ~35 ms without.
+// Such renderers get no MSAA and coarser spheres; a real GPU gets both, at no cost to the frame rate.
+function softwareRenderer() {
+  try {
+    const gl = document.createElement('canvas').getContext('webgl2') || document.createElement('canvas').getContext('webgl');
+    if (!gl) return null;
+    const info = gl.getExtension('WEBGL_debug_renderer_info');
+    const name = String(gl.getParameter(info ? info.UNMASKED_RENDERER_WEBGL : gl.RENDERER));
+    const lose = gl.getExtension('WEBGL_lose_context');
+    if (lose) lose.loseContext();  // the probe's context is not kept: browsers limit their number
+    return /swiftshader|llvmpipe|softpipe|software/i.test(name) ? name : null;
+  } catch (err) {
+    return null;
+  }
+}
+const SOFTWARE_GL = softwareRenderer();
+const renderer = new THREE.WebGLRenderer({ antialias: !SOFTWARE_GL });
 renderer.setPixelRatio(window.devicePixelRatio);
 $('stage').appendChild(renderer.domElement);
 const scene3 = new THREE.Scene();
@@ -34,7 +51,7 @@ const grid = new THREE.GridHelper(20, 40, 0x777777, 0x444444);
 grid.rotation.x = Math.PI / 2;  // GridHelper lies in XZ; the floor is z = 0
 scene3.add(grid);
 
-const sphereGeo = new THREE.SphereGeometry(1, 16, 12);
+const sphereGeo = SOFTWARE_GL ? new THREE.SphereGeometry(1, 10, 7) : new THREE.SphereGeometry(1, 16, 12);
 const boneGeo = new THREE.CylinderGeometry(1, 1, 1, 10);  // along +Y, unit length, centred
 const discGeo = new THREE.CircleGeometry(1, 24);
 const pinGeo = new THREE.BoxGeometry(0.045, 0.045, 0.045);
@@ -463,6 +480,7 @@ async function main() {
 window.viewer = {
   ready: false,
   state,
+  softwareGL: SOFTWARE_GL,  // the renderer's name when WebGL runs on the CPU, else null
   setFrame,
   frame: () => state.frame,
   setLayout: (mode) => { state.layout = mode; $('layout').value = mode; layout(); draw(); },
