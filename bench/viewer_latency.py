@@ -1,7 +1,7 @@
 """Benchmark of the viewer's posing loop: latency from a drag event to the updated pose on screen.
 
 A synthetic walk of the ``human`` rig (BVH) is served by :func:`retarget.viewer.serve`; headless
-chromium (Debian's, via playwright, WebGL by SwiftShader) drags the right hand with both feet pinned
+chromium (Debian's, via playwright, WebGL by SwiftShader, composited in software) drags the right hand with both feet pinned
 around a circle of radius 0.12 m in the view plane, one mouse event at a time: each event waits for
 its pose. Per event the page records, with ``performance.now()``:
 
@@ -35,7 +35,11 @@ import numpy as np
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
-CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist", "--no-sandbox"]
+# chromium as it runs without a GPU: WebGL by SwiftShader, the page composited in software (what chromium
+# itself falls back to; forcing the compositor onto SwiftShader too costs 20-30 ms per frame here);
+# tests/conftest.py uses the same flags
+CHROMIUM_ARGS = ["--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
+                 "--disable-gpu-compositing", "--no-sandbox"]
 
 
 def _project(cam: dict, x: np.ndarray) -> np.ndarray:

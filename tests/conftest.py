@@ -195,9 +195,11 @@ def blender() -> Blender:
     return Blender(py)
 
 
-#: WebGL without a GPU: chromium's SwiftShader (a software rasteriser shipped with it)
+#: Chromium as it runs without a GPU: WebGL by SwiftShader (a software rasteriser shipped with it), the
+#: page composited in software (compositing forced onto SwiftShader cost 20-30 ms per frame);
+#: bench/viewer_latency.py uses the same flags
 VIEWER_CHROMIUM_ARGS = ("--use-angle=swiftshader", "--enable-unsafe-swiftshader", "--ignore-gpu-blocklist",
-                        "--no-sandbox")
+                        "--disable-gpu-compositing", "--no-sandbox")
 
 
 @pytest.fixture(scope="session")
