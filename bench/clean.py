@@ -12,7 +12,8 @@ and measured against ``truth``:
 * fill RMS against ``markers_clean`` per method and gap length — as the pipeline chose them, and
   each method alone on every gap it can fill (spline within its bound, rigid where three donors
   are measured, kinematic with the true ``q`` and with ``q`` fitted by ``retarget.ik.MarkerIK`` on the
-  cleaned capture);
+  cleaned capture); and the spline's fits through the noise-free truth on the same samples, the part
+  of its error that is the motion between the gap's sides and not the noise;
 * IK joint-angle error against the truth before and after cleaning.
 
 Real part (cross-validation): ``opensim_walking5.c3d`` and OpenSim's ``subject01_walk1.trc`` are
@@ -161,6 +162,10 @@ def synthetic(motions, seeds, do_ik: bool) -> dict:
             v, u, got = spline_fill(pre_fill, present, todo & (gl <= limit), max_frames=limit,
                                     context=o.spline_context)
             alone.add("spline", np.linalg.norm(v - truth.markers_clean, axis=-1), gl, got, u)
+            # the same fits on the noise-free truth: what a cubic through the gap's sides cannot know
+            v, u, got = spline_fill(truth.markers_clean, present, todo & (gl <= limit), max_frames=limit,
+                                    context=o.spline_context)
+            alone.add("spline, noise-free sides", np.linalg.norm(v - truth.markers_clean, axis=-1), gl, got)
             v, u, got = rigid_fill(pre_fill, present, todo, mates, reference=o.rigid_reference_frames)
             alone.add("rigid", np.linalg.norm(v - truth.markers_clean, axis=-1), gl, got, u)
             v, u, got = kinematic_fill(pre_fill, present, todo, ms.skeleton, ms, truth.q, traj.names)
