@@ -23,7 +23,10 @@ A clip that fails (bad file, marker names that do not match, solver failure) is 
 reason and the others go on; so does a clip whose outputs cannot be written (a full disk, a
 directory in the way: the reason names the file; no unfinished file is left in place; a status.json
 that could not be written is written once the other clips are done, if the disk allows by then).
-The exit code is 1 if any clip failed or summary.json could not be written. Every output is written to a
+A clip whose figures are over their thresholds (the fit's marker error, foot skating or penetration
+over 5 mm, a limit violation, keys over their tolerance: see `retarget.quality`) is complete but
+"suspect", with its reasons in the summary. The exit code is 1 if any clip failed or summary.json
+could not be written, else 3 if any clip is suspect, else 0. Every output is written to a
 temporary name and renamed when complete, so re-running the same command after an interruption
 (even a kill) skips the clips that are complete with unchanged inputs and options (by content hash)
 and redoes the rest. --force redoes everything.
@@ -108,6 +111,8 @@ def run(args: argparse.Namespace) -> int:
         line = f"[{done}/{total}] {status.name}: {status.state}"
         if status.error:
             line += f" — {status.error}"
+        elif (status.metrics or {}).get("suspect"):
+            line += (" (suspect)" if status.state == "skipped" else "") + " — " + "; ".join(status.metrics["suspect"])
         if bar is not None:
             bar.update(1)
             bar.write(line)
@@ -121,6 +126,7 @@ def run(args: argparse.Namespace) -> int:
     n_fail = len(summary.failed)
     for problem in summary.write_errors:
         print(f"retarget batch: error: {problem}", file=sys.stderr)
-    print(f"{len(summary.clips) - n_fail}/{len(summary.clips)} clips complete, {n_fail} failed, "
+    print(f"{len(summary.clips) - n_fail}/{len(summary.clips)} clips complete ({len(summary.suspect)} suspect), "
+          f"{n_fail} failed, "
           f"{summary.seconds:.1f} s; summary: {out / 'summary.json'}, {out / 'index.html'}")
     return summary.exit_code

@@ -101,6 +101,7 @@ def run(args: argparse.Namespace) -> int:
     from retarget.calibration.posture import parse_frames, rig_reference_posture
     from retarget.pipeline.resolve import load_template, standing_height
     from retarget.pipeline.stages import require_samples, write_json
+    from retarget.quality import CALIBRATION, quality, quality_line
 
     def say(msg: str) -> None:
         if not args.quiet:
@@ -132,8 +133,9 @@ def run(args: argparse.Namespace) -> int:
     meta = {"trial": str(args.trial), "template_rig": args.rig, "markerset": args.markerset or args.rig}
     save_subject(result, args.output, sites=rig.sites, meta=meta, template_meta=rig.meta,
                  description=f"{rig.skeleton.name} calibrated on {Path(args.trial).name}")
+    checked = quality(result.report, CALIBRATION)
     if args.report:
-        report = dict(result.report, trial_file=str(args.trial), subject_file=str(args.output))
+        report = dict(result.report, trial_file=str(args.trial), subject_file=str(args.output), quality=checked)
         write_json(args.report, report)  # NaN (a marker never seen) as null: strict JSON
     for w in result.warnings:
         print(f"calibrate: warning: {w}", file=sys.stderr)
@@ -142,6 +144,7 @@ def run(args: argparse.Namespace) -> int:
           f"{len(rep['trial']['markers_used'])} markers, uniform scale {rep['uniform_scale']:.3f}, "
           f"{len(rep['undetermined']['lengths'])} length(s) and {len(rep['undetermined']['offsets'])} "
           f"offset(s) not determined by the trial" + (f"; report {args.report}" if args.report else ""))
+    print(quality_line(checked))
     return 0
 
 

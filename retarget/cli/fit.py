@@ -98,6 +98,7 @@ def run(args: argparse.Namespace) -> int:
     from retarget.ik import IKOptions, MarkerIK
     from retarget.ik.report import plot_report, write_report
     from retarget.pipeline.stages import require_samples
+    from retarget.quality import FIT, quality, quality_line
 
     def say(msg: str) -> None:
         if not args.quiet:
@@ -146,6 +147,7 @@ def run(args: argparse.Namespace) -> int:
     report["outputs"] = {"bvh": Path(args.output).name, "mot": Path(args.mot).name if args.mot else None}
     if args.plots:
         report["plots"] = [p.name for p in plot_report(result, args.plots)]
+    report["quality"] = quality(report, FIT)
     write_report(report, args.report)
     failing = report["failing_frames"]
     s = report["summary"]
@@ -155,6 +157,7 @@ def run(args: argparse.Namespace) -> int:
         f"largest error {s['marker_max_mm_max']} mm; {len(failing)} frame(s) over "
         f"{report['thresholds']['rms_mm']:g}/{report['thresholds']['max_mm']:g} mm; "
         f"{report['limit_violations']} limit violations")
+    say(quality_line(report["quality"]))
     say(f"wrote {Path(args.output).name}" + (f", {Path(args.mot).name}" if args.mot else "")
         + f", {Path(args.report).name}" + (f", plots in {args.plots}" if args.plots else ""))
     return 1 if (args.strict and failing) else 0

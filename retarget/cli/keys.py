@@ -96,6 +96,7 @@ def run(args: argparse.Namespace) -> int:
         save_keyframes_json,
         uniform_baseline,
     )
+    from retarget.quality import KEYS, quality, quality_line
 
     out = Path(args.output)
     ext = out.suffix.lower()
@@ -142,6 +143,8 @@ def run(args: argparse.Namespace) -> int:
           f"max error {report['max_error_mm']:.2f} mm, mean {report['mean_error_mm']:.2f} mm "
           f"(tolerance {args.tolerance_mm:g} mm, {args.method}, {args.interp}, "
           f"{report['forced_keys']} forced by contacts) in {report['seconds']:.2f} s{extra}")
+    report["quality"] = quality(report, KEYS)
+    print(quality_line(report["quality"]))
     if args.report:
         atomic_write_text(args.report, json.dumps(report, indent=1))
     return 0

@@ -75,6 +75,7 @@ def run(args: argparse.Namespace) -> int:
     from mocap.motion import Motion
     from retarget.motion_transfer import TransferOptions, transfer
     from retarget.pipeline.resolve import mapping_spec, resolve_target
+    from retarget.quality import TRANSFER, quality, quality_line
 
     src_path = Path(args.motion)
     opts = {k: v for k, v in (("units", args.input_units), ("up", args.input_up)) if v is not None}
@@ -106,6 +107,8 @@ def run(args: argparse.Namespace) -> int:
         print(f"hand  tracking error median {rep['end_effector_error_median_mm']:.2f} mm, max "
               f"{rep['end_effector_error_max_mm']:.2f} mm over {rep['reachable_frames']} reachable frames")
     print(f"limits {rep['limit_violations']} violations, jitter {rep['jitter']:.3g} rad/s²")
+    rep["quality"] = quality(rep, TRANSFER)
+    print(quality_line(rep["quality"]))
     save_opts = {k: v for k, v in (("units", args.units), ("up", args.up)) if v is not None}
     save(result.motion, args.output, **save_opts)
     print(f"wrote {Path(args.output).name}: {save_opts.get('units', 'cm')}, {save_opts.get('up', 'Y')} up")

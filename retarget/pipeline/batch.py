@@ -76,7 +76,7 @@ class ClipJob:
 @dataclass
 class ClipStatus:
     name: str
-    state: str  # "done", "failed", "skipped"
+    state: str  # "done", "suspect" (complete, figures over their thresholds), "failed", "skipped"
     seconds: float = 0.0
     error: str | None = None
     outputs: dict = field(default_factory=dict)
@@ -96,8 +96,16 @@ class BatchSummary:
         return [c for c in self.clips if c.state == "failed"]
 
     @property
+    def suspect(self) -> list[ClipStatus]:
+        """Complete clips with figures over their thresholds (now or when they were done: resumed ones)."""
+        return [c for c in self.clips if c.state != "failed" and (c.metrics or {}).get("suspect")]
+
+    @property
     def exit_code(self) -> int:
-        return 1 if self.failed or self.write_errors else 0
+        """1 if a clip failed or the summary could not be written, else 3 if a clip is suspect, else 0."""
+        if self.failed or self.write_errors:
+            return 1
+        return 3 if self.suspect else 0
 
 
 # --- finding clips ----------------------------------------------------------------------------
@@ -206,7 +214,7 @@ def is_complete(job: ClipJob, digest: str | None = None) -> bool:
         st = json.loads(p.read_text())
     except (OSError, json.JSONDecodeError):
         return False
-    if st.get("state") != "done" or st.get("input_hash") != (digest or clip_hash(job)):
+    if st.get("state") not in ("done", "suspect") or st.get("input_hash") != (digest or clip_hash(job)):
         return False
     return all((Path(job.out_dir) / rel).is_file() for rel in st.get("outputs", {}).values())
 
@@ -230,7 +238,8 @@ def run_clip(job: ClipJob) -> ClipStatus:
     try:
         out.mkdir(parents=True, exist_ok=True)
         outputs, metrics = process_clip(job)
-        status = ClipStatus(job.name, "done", time.perf_counter() - t0, None, outputs, metrics, digest)
+        state = "suspect" if metrics.get("suspect") else "done"
+        status = ClipStatus(job.name, state, time.perf_counter() - t0, None, outputs, metrics, digest)
     except MocapError as exc:
         status = ClipStatus(job.name, "failed", time.perf_counter() - t0, str(exc), {}, {}, digest)
     except OSError as exc:  # writing an output: a full disk, a directory in the way, no permission
@@ -344,21 +353,21 @@ def run_batch(jobs: Sequence[ClipJob], out_dir: str | Path, *, n_workers: int | 
 
 
 # --- summary ---------------------------------------------------------------------------------------
-SUMMARY_COLUMNS = ("name", "state", "seconds", "marker_rms_mm", "foot_skating_mm", "keys_ratio", "error")
+SUMMARY_COLUMNS = ("name", "state", "seconds", "marker_rms_mm", "foot_skating_mm", "keys_ratio", "suspect", "error")
 
 
 def _row(c: ClipStatus) -> dict:
     m = c.metrics or {}
     return {"name": c.name, "state": c.state, "seconds": round(float(c.seconds), 3),
             "marker_rms_mm": m.get("marker_rms_mm"), "foot_skating_mm": m.get("foot_skating_mm"),
-            "keys_ratio": m.get("keys_ratio"), "error": c.error or ""}
+            "keys_ratio": m.get("keys_ratio"), "suspect": "; ".join(m.get("suspect") or []), "error": c.error or ""}
 
 
 def write_summary(summary: BatchSummary, out_dir: Path) -> None:
     rows = [_row(c) for c in summary.clips]
     data = {"clips": rows, "seconds": summary.seconds, "total": len(rows),
-            "done": sum(r["state"] in ("done", "skipped") for r in rows),
-            "failed": sum(r["state"] == "failed" for r in rows)}
+            "done": sum(r["state"] in ("done", "suspect", "skipped") for r in rows),
+            "suspect": len(summary.suspect), "failed": sum(r["state"] == "failed" for r in rows)}
     atomic_write_text(out_dir / "summary.json", json.dumps(data, indent=1, default=float))
     buf = io.StringIO()
     w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS)
@@ -374,7 +383,8 @@ def _index_html(summary: BatchSummary, out_dir: Path) -> str:
         thumb = c.outputs.get("thumbnail")
         img = (f'<img src="{html.escape(c.name)}/{html.escape(thumb)}" width="240">' if thumb else "")
         r = _row(c)
-        colour = {"failed": "#fdd", "done": "#dfd", "skipped": "#eef"}.get(c.state, "#fff")
+        colour = "#fdd" if c.state == "failed" else "#ffe3b0" if r["suspect"] else \
+            {"done": "#dfd", "skipped": "#eef"}.get(c.state, "#fff")
         links = " ".join(f'<a href="{html.escape(c.name)}/{html.escape(v)}">{html.escape(k)}</a>'
                          for k, v in sorted(c.outputs.items()) if k != "thumbnail")
         cells.append(
@@ -382,10 +392,11 @@ def _index_html(summary: BatchSummary, out_dir: Path) -> str:
             f'</td><td>{r["marker_rms_mm"] if r["marker_rms_mm"] is not None else ""}</td>'
             f'<td>{r["foot_skating_mm"] if r["foot_skating_mm"] is not None else ""}</td>'
             f'<td>{r["keys_ratio"] if r["keys_ratio"] is not None else ""}</td><td>{r["seconds"]}</td>'
-            f'<td>{links}</td><td>{html.escape(c.error or "")}</td></tr>')
+            f'<td>{links}</td><td>{html.escape(c.error or r["suspect"])}</td></tr>')
     return ("<!doctype html><meta charset=utf-8><title>Batch summary</title>"
             "<style>body{font-family:sans-serif}td,th{padding:4px 8px;vertical-align:top}</style>"
-            f"<h1>Batch summary</h1><p>{len(summary.clips)} clips, {len(summary.failed)} failed, "
+            f"<h1>Batch summary</h1><p>{len(summary.clips)} clips, {len(summary.suspect)} suspect "
+            f"(figures over their thresholds), {len(summary.failed)} failed, "
             f"{summary.seconds:.1f} s</p><table><tr><th></th><th>clip</th><th>marker RMS (mm)</th>"
-            "<th>foot skating (mm)</th><th>keys ratio</th><th>seconds</th><th>outputs</th><th>error</th></tr>"
+            "<th>foot skating (mm)</th><th>keys ratio</th><th>seconds</th><th>outputs</th><th>error, or why suspect</th></tr>"
             + "".join(cells) + "</table>")

@@ -11,11 +11,11 @@ from __future__ import annotations
 import base64
 import html
 from collections.abc import Callable
-from dataclasses import dataclass
 from pathlib import Path
 
 from mocap.atomic import atomic_path
 from render.video_format import video_format
+from retarget.quality import Check
 
 __all__ = ["CHECKS", "Check", "demo_html", "plot_png", "stage_verdicts", "summary_text"]
 
@@ -42,38 +42,7 @@ def plot_png(path: Path, draw: Callable, *, size: tuple[float, float] = (11.0, 3
     return path.name
 
 
-# --- verdicts ----------------------------------------------------------------------------------------
-@dataclass(frozen=True)
-class Check:
-    """One figure of the demo held against a threshold.
-
-    ``value(report)`` and ``limit(report)`` read the report (None: not measured); the check passes
-    when value <= limit (``equal``: value == limit). ``on_fail`` is ``"fail"``, or ``"warn"`` for a
-    figure that is explained on the page rather than a fault of the stage (frames the synthetic
-    artifacts make fail on purpose).
-    """
-
-    stage: str
-    label: str
-    unit: str
-    value: Callable[[dict], float | None]
-    limit: Callable[[dict], float]
-    equal: bool = False
-    on_fail: str = "fail"
-
-    def verdict(self, report: dict) -> tuple[str, float | None, float]:
-        """``("pass" | "warn" | "fail" | "not measured", value, limit)``."""
-        try:
-            value = self.value(report)
-            limit = self.limit(report)
-        except (KeyError, TypeError, ZeroDivisionError):
-            return "not measured", None, float("nan")
-        if value is None:
-            return "not measured", None, limit
-        ok = value == limit if self.equal else value <= limit
-        return ("pass" if ok else self.on_fail), value, limit
-
-
+# --- verdicts (the checks' class: retarget.quality.Check) ----------------------------------------
 def _failing_percent(r: dict) -> float:
     return 100.0 * r["fit"]["failing_frames"] / r["fit"]["frames"]
 

@@ -33,6 +33,7 @@ from retarget.ik import IKResult, MarkerIK
 from retarget.keyframes import KeyframeResult, extract_keyframes
 from retarget.motion_transfer import TransferResult, transfer
 from retarget.pipeline.resolve import capture_rig, parse_size, resolve_target
+from retarget.quality import FIT, KEYS, TRANSFER, quality
 
 __all__ = [
     "LOWPASS_HZ",
@@ -240,7 +241,7 @@ def process_clip(job) -> tuple[dict, dict]:
     out = Path(job.out_dir)
     steps = set(job.steps)
     outputs: dict[str, str] = {}
-    metrics: dict[str, float | int | None] = {}
+    metrics: dict[str, float | int | list[str] | None] = {}
     traj = load(job.capture)
     if not isinstance(traj, Trajectories):
         raise SpecificationError(f"{Path(job.capture).name}: expected a marker capture (.c3d/.trc)")
@@ -248,29 +249,37 @@ def process_clip(job) -> tuple[dict, dict]:
     rig = capture_rig(job.subject, job.option("rig", "human"), job.option("markerset"))
     fit = fit_capture(traj, rig, source=Path(job.capture).name, repair=bool(job.option("clean", False)))
     motion = fit.motion
+    fit_report = fit.report()
+    fit_report["quality"] = quality(fit_report, FIT)
     if "fit" in steps:
         save(motion, out / "fit.bvh")
-        write_json(out / "fit_report.json", fit.report())
+        write_json(out / "fit_report.json", fit_report)
         outputs.update(fit_bvh="fit.bvh", fit_report="fit_report.json")
     metrics["marker_rms_mm"] = _mean(fit.marker_rms * 1e3)
     metrics["failing_frames"] = int(len(fit.failing_frames()))
+    over = list(fit_report["quality"]["over_threshold"])
     target_motion = None
     tr = None
     motion = smooth_fit(motion, float(job.option("lowpass_hz", LOWPASS_HZ) or 0.0))
     if "transfer" in steps:
         tr = transfer_motion(motion, job.target, source_rig=rig)
+        tr.report["quality"] = quality(tr.report, TRANSFER)
         target_motion = tr.motion
         save(target_motion, out / "retargeted.bvh")
         write_json(out / "transfer_report.json", tr.report)
         outputs.update(retargeted_bvh="retargeted.bvh", transfer_report="transfer_report.json")
         metrics["foot_skating_mm"] = tr.report.get("foot_skating_mm")
+        over += tr.report["quality"]["over_threshold"]
     if "keys" in steps:
         tolerance_mm = float(job.option("tolerance_mm", 10.0))
         kr = keys_for_transfer(tr, tolerance_mm) if tr is not None else keys_for_motion(motion, tolerance_mm)
         save_gltf(kr.keys, out / "keys.glb")
-        write_json(out / "keys_report.json", kr.report())
+        keys_report = kr.report()
+        keys_report["quality"] = quality(keys_report, KEYS)
+        write_json(out / "keys_report.json", keys_report)
         outputs.update(keys_glb="keys.glb", keys_report="keys_report.json")
         metrics["keys_ratio"] = kr.ratio
+        over += keys_report["quality"]["over_threshold"]
     if "render" in steps:
         model = model_markers_in_capture_order(fit, rig, traj)
         files = render_preview(out / "preview.mp4", source=fit.motion, markers=traj, model_markers=model,
@@ -278,4 +287,6 @@ def process_clip(job) -> tuple[dict, dict]:
                                clip_name=job.name, stills={"thumbnail.png": 0})
         outputs.update(preview="preview.mp4", thumbnail="thumbnail.png")
         metrics["video_frames"] = files["video_frames"]
+    # figures over their thresholds make the clip "suspect" in the batch (retarget.quality)
+    metrics["suspect"] = [f"{o['stage']}: {o['text']}" for o in over]
     return outputs, metrics
