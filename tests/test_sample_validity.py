@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
 import pytest
 
-from mocap.io import load
+from mocap.io import load, save
 from mocap.markers import Trajectories
 from mocap.sample_validity import detect_invalid_samples, mask_invalid_samples
 from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, SubjectSpec, synthesize
@@ -113,3 +114,51 @@ def test_mask_sets_nan_and_keeps_the_report():
     assert masked.meta["sample_validity"][t.names[3]]["zero"] == t.n_frames
     assert list(v.flagged()) == [t.names[3]]
     assert v.describe() == f"{t.n_frames} samples are not data: {t.names[3]} ({t.n_frames} zero)"
+
+
+# --- the fit with injected samples: `retarget fit` masks them, its RMS stays that of the clean file ---
+def _fit_rms(capture: Path, subject: Path, out: Path) -> float:
+    from retarget.cli import main
+
+    assert main(["fit", str(capture), "--subject", str(subject), "-o", str(out.with_suffix(".bvh")),
+                 "--report", str(out.with_suffix(".json")), "--quiet"]) == 0
+    return json.loads(out.with_suffix(".json").read_text())["summary"]["marker_rms_mm_mean"]
+
+
+@pytest.mark.slow
+def test_fit_of_subject01_with_injected_samples_keeps_the_clean_rms(tmp_path, capsys):
+    """OpenSim's subject01 walk, calibrated on its static trial; zeros (a whole marker and bursts),
+    frozen holds and far samples injected: the CLI masks them (and names them on stderr), and the fit's
+    mean marker RMS stays within 0.5 mm of the clean file's (measured 0.35-0.41 mm lower, seeds 0-2:
+    the masked samples are not counted)."""
+    from retarget.cli import main
+
+    subject = tmp_path / "s01.json"
+    assert main(["calibrate", str(DATA / "opensim/subject01_static.trc"), "--markerset", "gait2354",
+                 "-o", str(subject), "--quiet"]) == 0
+    walk = DATA / "opensim/subject01_walk1.trc"
+    clean = _fit_rms(walk, subject, tmp_path / "clean")
+    t = load(walk)
+    p, truth = _inject(t, np.random.default_rng(0))
+    injected = tmp_path / "injected.trc"
+    save(Trajectories(t.names, p, t.rate), injected)
+    capsys.readouterr()
+    rms = _fit_rms(injected, subject, tmp_path / "injected")
+    err = capsys.readouterr().err
+    whole = t.names[int(np.flatnonzero(truth["zero"].all(axis=0))[0])]
+    assert f"{whole} ({t.n_frames} zero)" in err and "treated as missing" in err
+    assert abs(rms - clean) <= 0.5, (rms, clean)
+
+
+@pytest.mark.slow
+def test_fit_of_a_synthetic_walk_with_injected_samples_keeps_the_clean_rms(tmp_path):
+    t, truth = synthesize(CaptureSpec(MotionSpec("walk", 3.0, 100.0), SubjectSpec(), ArtifactSpec(noise_mm=1.0)),
+                          rng=4)
+    subject = tmp_path / "subject.json"
+    subject.write_text(truth.subject_json)  # the true subject, as `retarget synth --subject-out` writes it
+    save(t, tmp_path / "clean.c3d")
+    p, _ = _inject(t, np.random.default_rng(4))
+    save(Trajectories(t.names, p, t.rate), tmp_path / "injected.c3d")
+    clean = _fit_rms(tmp_path / "clean.c3d", subject, tmp_path / "clean")
+    rms = _fit_rms(tmp_path / "injected.c3d", subject, tmp_path / "injected")
+    assert abs(rms - clean) <= 0.5, (rms, clean)

@@ -100,7 +100,7 @@ def run(args: argparse.Namespace) -> int:
     from retarget.calibration import CalibrationOptions, calibrate, save_subject
     from retarget.calibration.posture import parse_frames, rig_reference_posture
     from retarget.pipeline.resolve import load_template, standing_height
-    from retarget.pipeline.stages import require_samples, write_json
+    from retarget.pipeline.stages import clean_samples, require_samples, write_json
     from retarget.quality import CALIBRATION, quality, quality_line
 
     def say(msg: str) -> None:
@@ -112,6 +112,9 @@ def run(args: argparse.Namespace) -> int:
         raise SpecificationError(f"{Path(args.trial).name}: expected marker trajectories (.c3d or .trc), "
                                  f"got a {type(traj).__name__}")
     require_samples(traj, args.trial)
+    # exact zeros, frozen and far samples are an exporter's "absent", not data: masked, and said on stderr
+    traj = clean_samples(traj, log=lambda msg: print(f"calibrate: warning: {Path(args.trial).name}: {msg}; "
+                                                     "they are treated as missing", file=sys.stderr))
     say(f"{Path(args.trial).name}: {traj.n_frames} frames at {traj.rate:g} Hz, {traj.n_markers} markers "
         f"(converted from {traj.source_units}, {traj.source_up} up)")
     rig, markers = load_template(args.rig, args.markerset)

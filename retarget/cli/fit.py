@@ -97,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
     from mocap.rigs import load_rig
     from retarget.ik import IKOptions, MarkerIK
     from retarget.ik.report import plot_report, write_report
-    from retarget.pipeline.stages import require_samples
+    from retarget.pipeline.stages import clean_samples, require_samples
     from retarget.quality import FIT, quality, quality_line
 
     def say(msg: str) -> None:
@@ -116,6 +116,9 @@ def run(args: argparse.Namespace) -> int:
         raise SpecificationError(f"{capture.name}: expected marker trajectories (.c3d or .trc), "
                                  f"got a {type(traj).__name__}")
     require_samples(traj, capture)
+    # exact zeros, frozen and far samples are an exporter's "absent", not data: masked, and said on stderr
+    traj = clean_samples(traj, log=lambda msg: print(f"retarget fit: warning: {capture.name}: {msg}; "
+                                                     "they are treated as missing", file=sys.stderr))
     say(f"read {capture.name}: {traj.n_markers} markers x {traj.n_frames} frames @ {traj.rate:.6g} Hz "
         f"(from {traj.source_units}, {traj.source_up} up)")
     rig = load_rig(args.subject) if args.subject else load_rig(args.rig)
