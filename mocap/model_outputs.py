@@ -113,7 +113,8 @@ def compare_angles(outputs: ModelOutputs, angles_deg: Mapping[str, np.ndarray]) 
     ----------
     outputs : the file's model outputs (only ``kind == "angle"`` entries are compared)
     angles_deg : output name -> ndarray (F, 3), degrees, in the same component order and sign
-        convention as the stored output (PiG: flexion, adduction/abduction, rotation), NaN where absent.
+        convention as the stored output (PiG: flexion, adduction/abduction, rotation), NaN where absent;
+        a component NaN in every frame is not compared (its figures are NaN) and does not drop frames.
         Names are matched after :func:`mocap.labels.normalise_label` (subject prefixes, case).
 
     Returns
@@ -133,7 +134,8 @@ def compare_angles(outputs: ModelOutputs, angles_deg: Mapping[str, np.ndarray]) 
         if g.shape != s.shape:
             raise SpecificationError(f"angles for {name!r} have shape {g.shape}; the file's have {s.shape}")
         d = (g - s + 180.0) % 360.0 - 180.0  # (F, 3)
-        ok = np.isfinite(d).all(axis=1)
+        given_components = np.isfinite(g).any(axis=0)  # a component NaN in every frame is not compared
+        ok = np.isfinite(d[:, given_components]).all(axis=1) & given_components.any()
         n = int(ok.sum())
         with np.errstate(all="ignore"):
             dd = d[ok]

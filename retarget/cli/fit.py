@@ -91,11 +91,14 @@ def run(args: argparse.Namespace) -> int:
     import sys
     from pathlib import Path
 
+    import numpy as np
+
     from mocap.errors import SpecificationError
     from mocap.io import load, save
     from mocap.markers import Trajectories
     from mocap.rigs import load_rig
     from retarget.ik import IKOptions, MarkerIK
+    from retarget.ik.model_angles import model_angle_comparison
     from retarget.ik.report import plot_report, write_report
     from retarget.pipeline.stages import clean_samples, require_samples
     from retarget.quality import FIT, quality, quality_line
@@ -151,8 +154,13 @@ def run(args: argparse.Namespace) -> int:
     if args.plots:
         report["plots"] = [p.name for p in plot_report(result, args.plots)]
     report["quality"] = quality(report, FIT)
-    write_report(report, args.report)
     failing = report["failing_frames"]
+    good = np.ones(result.motion.n_frames, dtype=bool)
+    good[np.asarray(failing, dtype=int)] = False
+    angles = model_angle_comparison(traj.model_outputs, result.motion.skeleton, result.motion.q, good)
+    if angles is not None:
+        report["model_output_angles"] = angles
+    write_report(report, args.report)
     s = report["summary"]
     say(f"fitted {report['frames']} frames in {report['seconds']:.2f} s ({report['frames_per_second']:.0f} frames/s, "
         f"{report['solver']['method']}{', compiled' if report['solver']['compiled'] else ''}): "
@@ -161,6 +169,9 @@ def run(args: argparse.Namespace) -> int:
         f"{report['thresholds']['rms_mm']:g}/{report['thresholds']['max_mm']:g} mm; "
         f"{report['limit_violations']} limit violations")
     say(quality_line(report["quality"]))
+    if angles is not None:
+        say("the file's Plug-in Gait angles vs ours (mean difference, correlation): " + ", ".join(
+            f"{r['output']} {r['component']} {r['mean_diff_deg']:+.1f}° r {r['correlation']}" for r in angles["compared"]))
     say(f"wrote {Path(args.output).name}" + (f", {Path(args.mot).name}" if args.mot else "")
         + f", {Path(args.report).name}" + (f", plots in {args.plots}" if args.plots else ""))
     return 1 if (args.strict and failing) else 0
