@@ -7,11 +7,12 @@ Exporters say "absent" in ways other than NaN. Three are common and each is dete
     the lab origin to the last bit is not plausible.
 ``frozen``
     the sample repeats the previous one exactly (all three coordinates within ``frozen_tol_m``)
-    for at least ``frozen_min_frames`` frames (and ``frozen_min_seconds``) *while the markers
-    next to it move* (the median over its 3 nearest markers of their largest excursion from where
-    they were when the hold began exceeds ``body_motion_m``): a tracker holding the last value of an occluded marker. A still
-    subject (a static trial), a foot in stance (its neighbours are still too) or a tool lying on a
-    table is not flagged. The first sample of a run is genuine and kept.
+    for at least ``frozen_min_frames`` frames (and ``frozen_min_seconds``) *while every marker
+    next to it moves relative to it* (for each of its 3 nearest markers, the distance to the held
+    value changes by more than ``body_motion_m`` over the run): a tracker holding the last value of an
+    occluded marker. A still subject (a static trial), a foot in stance, a toe planted while the heel
+    rises (its forefoot neighbour keeps its distance; noise-free or quantised files repeat such values
+    exactly) or a tool lying on a table is not flagged. The first sample of a run is genuine and kept.
 ``far``
     per frame, the sample's distance from the body's robust centre (the median of the valid
     markers) exceeds the marker's own median distance over the trial by more than
@@ -91,9 +92,13 @@ def _frozen(p: np.ndarray, valid: np.ndarray, *, tol: float, min_run: int, body_
             # while the rest moves, and so are the markers next to it
             near = np.argsort(np.linalg.norm(p[k, others] - p[k, m], axis=-1))[:neighbours]
             others = [others[i] for i in near]
-            # how far each neighbour gets from where it was when the hold began (noise stays ~1 mm)
-            excursion = np.nanmax(np.linalg.norm(p[k:e + 1, others] - p[k, others], axis=-1), axis=0)
-            if float(np.median(excursion)) > body_motion:
+            # how much each neighbour's distance to the held value changes over the hold (noise ~1 mm):
+            # a marker that really rests keeps its distance to a neighbour on its own segment (a toe
+            # planted while the heel rises keeps the forefoot's), a tracker holding a stale value
+            # loses it to every neighbour once the segment moves
+            d = np.linalg.norm(p[k:e + 1, others] - p[k, m], axis=-1)  # (run, neighbours)
+            change = np.nanmax(np.abs(d - d[0]), axis=0)
+            if float(np.min(change)) > body_motion:
                 out[k + 1:e + 1, m] = True
     return out
 

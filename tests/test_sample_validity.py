@@ -162,3 +162,15 @@ def test_fit_of_a_synthetic_walk_with_injected_samples_keeps_the_clean_rms(tmp_p
     clean = _fit_rms(tmp_path / "clean.c3d", subject, tmp_path / "clean")
     rms = _fit_rms(tmp_path / "injected.c3d", subject, tmp_path / "injected")
     assert abs(rms - clean) <= 0.5, (rms, clean)
+
+
+def test_a_noise_free_walk_has_nothing_frozen(tmp_path):
+    """A noise-free capture's planted toe repeats its value exactly (all the more once the file
+    quantises it) while the heel rises and the ankle moves: it rests with its forefoot neighbour, it is
+    not a tracker holding a stale value (the old test on the neighbours' excursion flagged half of
+    each toe's samples here)."""
+    t, _ = synthesize(CaptureSpec(MotionSpec("walk", 4.0, 120.0), SubjectSpec(), ArtifactSpec()), rng=1)
+    save(t, tmp_path / "walk.c3d")
+    back = load(tmp_path / "walk.c3d")
+    v = detect_invalid_samples(back.positions, names=back.names, rate=back.rate)
+    assert not v.mask.any(), v.describe()
