@@ -174,3 +174,22 @@ def test_a_noise_free_walk_has_nothing_frozen(tmp_path):
     back = load(tmp_path / "walk.c3d")
     v = detect_invalid_samples(back.positions, names=back.names, rate=back.rate)
     assert not v.mask.any(), v.describe()
+
+
+@pytest.mark.slow
+def test_markerset_with_subject_keeps_the_calibrated_offsets(tmp_path, capsys):
+    """`fit --subject S --markerset gait2354` (as `fit --help` shows it): the named set states the
+    template's offsets; laid over the calibrated subject they undid the calibration (subject01's walk
+    at 26.7 mm mean marker RMS instead of 9.9 mm). The subject's offsets are kept and it is said."""
+    from retarget.cli import main
+
+    subject = tmp_path / "s01.json"
+    assert main(["calibrate", str(DATA / "opensim/subject01_static.trc"), "--markerset", "gait2354",
+                 "-o", str(subject), "--quiet"]) == 0
+    walk = DATA / "opensim/subject01_walk1.trc"
+    alone = _fit_rms(walk, subject, tmp_path / "alone")
+    assert main(["fit", str(walk), "--subject", str(subject), "--markerset", "gait2354", "-o",
+                 str(tmp_path / "with.bvh"), "--report", str(tmp_path / "with.json")]) == 0
+    assert "the calibrated offsets of 49 marker(s) are kept" in capsys.readouterr().out
+    rms = json.loads((tmp_path / "with.json").read_text())["summary"]["marker_rms_mm_mean"]
+    assert abs(rms - alone) < 1e-3 and rms < 15.0, (rms, alone)

@@ -19,7 +19,7 @@ from importlib import resources
 from pathlib import Path
 
 from mocap.errors import SpecificationError
-from mocap.markers import MarkerSet
+from mocap.markers import MarkerSet, MarkerSpec
 from mocap.markersets.opensim_xml import (
     body_origins_from_model,
     read_marker_set,
@@ -28,7 +28,8 @@ from mocap.markersets.opensim_xml import (
 from mocap.markersets.toml_file import read_marker_set_file
 from mocap.skeleton import Skeleton
 
-__all__ = ["BUILTIN_MARKER_SETS", "PLACEMENT_SIGMA", "builtin_path", "load_marker_set", "placement_sigma"]
+__all__ = ["BUILTIN_MARKER_SETS", "PLACEMENT_SIGMA", "builtin_path", "keep_calibrated_offsets", "load_marker_set",
+           "placement_sigma"]
 
 #: Names of the marker sets shipped in this folder (``<name>.toml``).
 BUILTIN_MARKER_SETS = ("gait2354",)
@@ -73,3 +74,21 @@ def load_marker_set(spec: str | Path, skeleton: Skeleton, *, base: MarkerSet | N
         raise SpecificationError(f"marker set {text!r} is neither a file nor a built-in name; built in: "
                                  f"{', '.join(BUILTIN_MARKER_SETS)}")
     return read_marker_set_file(path, skeleton, base=base)
+
+
+def keep_calibrated_offsets(markers: MarkerSet, calibrated: MarkerSet) -> tuple[MarkerSet, int]:
+    """``markers`` with each marker that ``calibrated`` (a calibrated subject's set on the same
+    skeleton) also has put back on its calibrated joint and offset, its weight kept from ``markers``;
+    and how many were put back. A named or file marker set states the template's offsets: laid over a
+    calibrated subject as they are, they would undo the calibration (subject01's walk: 26.7 mm mean
+    marker RMS instead of 9.9 mm)."""
+    by_name = dict(zip(calibrated.names, calibrated.markers))
+    out, kept = [], 0
+    for m in markers.markers:
+        c = by_name.get(m.name)
+        if c is None:
+            out.append(m)
+        else:
+            out.append(MarkerSpec(m.name, c.joint, c.offset, m.weight))
+            kept += 1
+    return MarkerSet(markers.skeleton, tuple(out)), kept

@@ -14,7 +14,9 @@ Fit the joint angles of a skeleton to a marker capture, frame by frame, with har
 The skeleton and its markers come from a calibrated subject (--subject SUBJECT.json, from
 `retarget calibrate`) or a built-in rig (--rig, default human); --markerset replaces the marker set:
 a built-in name (gait2354: OpenSim's gait2354 markers), an OpenSim MarkerSet .xml/.osim, or a TOML/JSON
-file (marker -> {segment, offset, weight}; see mocap/markersets/toml_file.py). Capture labels
+file (marker -> {segment, offset, weight}; see mocap/markersets/toml_file.py). With --subject, the
+subject's calibrated offsets are kept for the markers it has: the file then gives weights (0 leaves a
+marker out of the fit and of its residuals) and markers the subject lacks. Capture labels
 are matched to the marker names exactly, then without a "subject:" prefix, then ignoring case; the
 report lists the markers that are missing and the labels that are unknown.
 
@@ -127,9 +129,14 @@ def run(args: argparse.Namespace) -> int:
     rig = load_rig(args.subject) if args.subject else load_rig(args.rig)
     markers = rig.markers
     if args.markerset:
-        from mocap.markersets import load_marker_set
+        from mocap.markersets import keep_calibrated_offsets, load_marker_set
 
         markers = load_marker_set(args.markerset, rig.skeleton, base=rig.markers)
+        if args.subject:
+            markers, kept = keep_calibrated_offsets(markers, rig.markers)
+            if kept:
+                say(f"--markerset with --subject: the calibrated offsets of {kept} marker(s) are kept; "
+                    f"{Path(args.markerset).name} gives their weights and any marker the subject lacks")
     kw = {} if args.damping is None else {"damping": args.damping}
     options = IKOptions(method=args.method, loss=args.loss, robust_scale=args.robust_scale_mm / 1e3,
                         rms_threshold=args.rms_threshold_mm / 1e3, max_threshold=args.max_threshold_mm / 1e3,
