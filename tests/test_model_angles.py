@@ -57,7 +57,7 @@ def test_fit_compares_with_the_files_plug_in_gait_angles(tmp_path, capsys):
     from retarget.cli import main
 
     subject, report = tmp_path / "s.json", tmp_path / "fit.json"
-    assert main(["calibrate", str(VICON), "--posture", "none", "-o", str(subject), "--quiet"]) == 0
+    assert main(["calibrate", str(VICON), "--posture", "none", "--frames", "60", "-o", str(subject), "--quiet"]) == 0
     assert main(["fit", str(VICON), "--subject", str(subject), "-o", str(tmp_path / "fit.bvh"),
                  "--report", str(report)]) == 0
     assert "the file's Plug-in Gait angles vs ours" in capsys.readouterr().out

@@ -117,6 +117,17 @@ def test_mask_sets_nan_and_keeps_the_report():
 
 
 # --- the fit with injected samples: `retarget fit` masks them, its RMS stays that of the clean file ---
+@pytest.fixture(scope="module")
+def subject01(tmp_path_factory) -> Path:
+    """subject01 calibrated on its static trial with the gait2354 markers, as the CLI does it."""
+    from retarget.cli import main
+
+    subject = tmp_path_factory.mktemp("subject01") / "s01.json"
+    assert main(["calibrate", str(DATA / "opensim/subject01_static.trc"), "--markerset", "gait2354",
+                 "-o", str(subject), "--quiet"]) == 0
+    return subject
+
+
 def _fit_rms(capture: Path, subject: Path, out: Path) -> float:
     from retarget.cli import main
 
@@ -126,16 +137,12 @@ def _fit_rms(capture: Path, subject: Path, out: Path) -> float:
 
 
 @pytest.mark.slow
-def test_fit_of_subject01_with_injected_samples_keeps_the_clean_rms(tmp_path, capsys):
+def test_fit_of_subject01_with_injected_samples_keeps_the_clean_rms(tmp_path, capsys, subject01):
     """OpenSim's subject01 walk, calibrated on its static trial; zeros (a whole marker and bursts),
     frozen holds and far samples injected: the CLI masks them (and names them on stderr), and the fit's
     mean marker RMS stays within 0.5 mm of the clean file's (measured 0.35-0.41 mm lower, seeds 0-2:
     the masked samples are not counted)."""
-    from retarget.cli import main
-
-    subject = tmp_path / "s01.json"
-    assert main(["calibrate", str(DATA / "opensim/subject01_static.trc"), "--markerset", "gait2354",
-                 "-o", str(subject), "--quiet"]) == 0
+    subject = subject01
     walk = DATA / "opensim/subject01_walk1.trc"
     clean = _fit_rms(walk, subject, tmp_path / "clean")
     t = load(walk)
@@ -177,15 +184,13 @@ def test_a_noise_free_walk_has_nothing_frozen(tmp_path):
 
 
 @pytest.mark.slow
-def test_markerset_with_subject_keeps_the_calibrated_offsets(tmp_path, capsys):
+def test_markerset_with_subject_keeps_the_calibrated_offsets(tmp_path, capsys, subject01):
     """`fit --subject S --markerset gait2354` (as `fit --help` shows it): the named set states the
     template's offsets; laid over the calibrated subject they undid the calibration (subject01's walk
     at 26.7 mm mean marker RMS instead of 9.9 mm). The subject's offsets are kept and it is said."""
     from retarget.cli import main
 
-    subject = tmp_path / "s01.json"
-    assert main(["calibrate", str(DATA / "opensim/subject01_static.trc"), "--markerset", "gait2354",
-                 "-o", str(subject), "--quiet"]) == 0
+    subject = subject01
     walk = DATA / "opensim/subject01_walk1.trc"
     alone = _fit_rms(walk, subject, tmp_path / "alone")
     assert main(["fit", str(walk), "--subject", str(subject), "--markerset", "gait2354", "-o",

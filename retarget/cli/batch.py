@@ -55,7 +55,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
     g.add_argument("--calibrate-from", metavar="PATTERN",
                    help="calibrate the subject from the first capture matching PATTERN (excluded from the clips)")
     p.add_argument("--rig", default="human", help="capture rig when no subject is given (default: human)")
-    p.add_argument("--markerset", help="marker set file (TOML/JSON) or built-in name, e.g. gait2354")
+    p.add_argument("--markerset", help="marker set file (TOML/JSON) or built-in name, e.g. gait2354, for --rig "
+                   "(a --subject carries its own calibrated set)")
     p.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output folder")
     p.add_argument("--jobs", type=bounded_int(1, MAX_JOBS), default=None,
                    help=f"local worker processes, 1 to {MAX_JOBS} (default: cores = {os.cpu_count()})")
