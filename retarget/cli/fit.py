@@ -22,8 +22,13 @@ report lists the markers that are missing and the labels that are unknown.
 
 The report (JSON) holds the marker RMS and largest error of every frame, each marker's RMS, the
 iterations and status of every frame, the frames over the thresholds (OpenSim's guidance: RMS 2 cm,
-max 4 cm) and the joint-limit violations of the written motion. Outputs are written to a temporary
-file and renamed. Exit status: 0 done, 1 with --strict when frames fail the thresholds, 2 bad input.
+max 4 cm) and the joint-limit violations of the written motion; its "quality" section and the
+printed "quality:" line name every figure over its threshold (marker RMS over the RMS threshold, more
+than 5 % of the frames failing, a limit violation). Samples that are present but not data (exact
+zeros, frozen values, far from the body) are treated as missing, with a warning naming them. When a
+C3D stores Plug-in Gait angles, the report compares the fitted hip, knee and ankle angles with them
+(model_output_angles). Outputs are written to a temporary file and renamed. Exit status: 0 done,
+1 with --strict when frames fail the thresholds, 2 bad input.
 
 examples:
   retarget fit walk.c3d --subject subject.json -o walk.bvh --report walk_report.json
