@@ -2,9 +2,10 @@
 
 Each clip gets its own folder under the output directory holding the outputs of every step and a
 ``status.json`` written *last*, atomically. A clip counts as complete only when its ``status.json``
-says ``done`` with the same input hash and every output it lists exists, so a batch killed at any
-moment (even with SIGKILL) resumes where it was: finished clips are skipped, the rest are redone, and
-leftover temporary files (``.tmp-*``) are removed first.
+says ``done`` (or ``suspect``: complete, with figures over their thresholds) with the same input hash
+and every output it lists exists, so a batch killed at any moment (even with SIGKILL) resumes where
+it was: finished clips are skipped, the rest are redone, and leftover temporary files (``.tmp-*``)
+are removed first. Statuses and the summary files: :mod:`retarget.pipeline.batch_summary`.
 
 A write that fails (a full disk: ``ENOSPC``, a directory in the way) fails that clip with the reason in
 words and the batch goes on; a ``status.json`` that could not be written is written again by the
@@ -18,11 +19,8 @@ Execution: a local process pool by default, or an existing Dask distributed clus
 
 from __future__ import annotations
 
-import csv
 import glob
 import hashlib
-import html
-import io
 import json
 import multiprocessing
 import os
@@ -31,12 +29,13 @@ import tomllib
 import traceback
 from collections.abc import Callable, Iterable, Sequence
 from concurrent.futures import ProcessPoolExecutor, as_completed
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, replace
 from pathlib import Path
 
 from mocap.atomic import TEMP_PREFIX, atomic_write_text, write_failure_text
 from mocap.errors import FormatError, MocapError, SpecificationError
 from render.frame_buffers import remove_stale_segments
+from retarget.pipeline.batch_summary import BatchSummary, ClipStatus, write_summary
 from retarget.pipeline.stages import process_clip
 
 __all__ = [
@@ -71,41 +70,6 @@ class ClipJob:
 
     def option(self, key: str, default=None):
         return dict(self.options).get(key, default)
-
-
-@dataclass
-class ClipStatus:
-    name: str
-    state: str  # "done", "suspect" (complete, figures over their thresholds), "failed", "skipped"
-    seconds: float = 0.0
-    error: str | None = None
-    outputs: dict = field(default_factory=dict)
-    metrics: dict = field(default_factory=dict)
-    input_hash: str = ""
-    recorded: bool = True  # False: its status.json could not be written (the parent tries again)
-
-
-@dataclass
-class BatchSummary:
-    clips: list[ClipStatus]
-    seconds: float
-    write_errors: list[str] = field(default_factory=list)  # summary files that could not be written
-
-    @property
-    def failed(self) -> list[ClipStatus]:
-        return [c for c in self.clips if c.state == "failed"]
-
-    @property
-    def suspect(self) -> list[ClipStatus]:
-        """Complete clips with figures over their thresholds (now or when they were done: resumed ones)."""
-        return [c for c in self.clips if c.state != "failed" and (c.metrics or {}).get("suspect")]
-
-    @property
-    def exit_code(self) -> int:
-        """1 if a clip failed or the summary could not be written, else 3 if a clip is suspect, else 0."""
-        if self.failed or self.write_errors:
-            return 1
-        return 3 if self.suspect else 0
 
 
 # --- finding clips ----------------------------------------------------------------------------
@@ -350,53 +314,3 @@ def run_batch(jobs: Sequence[ClipJob], out_dir: str | Path, *, n_workers: int | 
     except OSError as exc:
         summary.write_errors.append(write_failure_text(exc))
     return summary
-
-
-# --- summary ---------------------------------------------------------------------------------------
-SUMMARY_COLUMNS = ("name", "state", "seconds", "marker_rms_mm", "foot_skating_mm", "keys_ratio", "suspect", "error")
-
-
-def _row(c: ClipStatus) -> dict:
-    m = c.metrics or {}
-    return {"name": c.name, "state": c.state, "seconds": round(float(c.seconds), 3),
-            "marker_rms_mm": m.get("marker_rms_mm"), "foot_skating_mm": m.get("foot_skating_mm"),
-            "keys_ratio": m.get("keys_ratio"), "suspect": "; ".join(m.get("suspect") or []), "error": c.error or ""}
-
-
-def write_summary(summary: BatchSummary, out_dir: Path) -> None:
-    rows = [_row(c) for c in summary.clips]
-    data = {"clips": rows, "seconds": summary.seconds, "total": len(rows),
-            "done": sum(r["state"] in ("done", "suspect", "skipped") for r in rows),
-            "suspect": len(summary.suspect), "failed": sum(r["state"] == "failed" for r in rows)}
-    atomic_write_text(out_dir / "summary.json", json.dumps(data, indent=1, default=float))
-    buf = io.StringIO()
-    w = csv.DictWriter(buf, fieldnames=SUMMARY_COLUMNS)
-    w.writeheader()
-    w.writerows(rows)
-    atomic_write_text(out_dir / "summary.csv", buf.getvalue())
-    atomic_write_text(out_dir / "index.html", _index_html(summary, out_dir))
-
-
-def _index_html(summary: BatchSummary, out_dir: Path) -> str:
-    cells = []
-    for c in summary.clips:
-        thumb = c.outputs.get("thumbnail")
-        img = (f'<img src="{html.escape(c.name)}/{html.escape(thumb)}" width="240">' if thumb else "")
-        r = _row(c)
-        colour = "#fdd" if c.state == "failed" else "#ffe3b0" if r["suspect"] else \
-            {"done": "#dfd", "skipped": "#eef"}.get(c.state, "#fff")
-        links = " ".join(f'<a href="{html.escape(c.name)}/{html.escape(v)}">{html.escape(k)}</a>'
-                         for k, v in sorted(c.outputs.items()) if k != "thumbnail")
-        cells.append(
-            f'<tr style="background:{colour}"><td>{img}</td><td><b>{html.escape(c.name)}</b><br>{c.state}'
-            f'</td><td>{r["marker_rms_mm"] if r["marker_rms_mm"] is not None else ""}</td>'
-            f'<td>{r["foot_skating_mm"] if r["foot_skating_mm"] is not None else ""}</td>'
-            f'<td>{r["keys_ratio"] if r["keys_ratio"] is not None else ""}</td><td>{r["seconds"]}</td>'
-            f'<td>{links}</td><td>{html.escape(c.error or r["suspect"])}</td></tr>')
-    return ("<!doctype html><meta charset=utf-8><title>Batch summary</title>"
-            "<style>body{font-family:sans-serif}td,th{padding:4px 8px;vertical-align:top}</style>"
-            f"<h1>Batch summary</h1><p>{len(summary.clips)} clips, {len(summary.suspect)} suspect "
-            f"(figures over their thresholds), {len(summary.failed)} failed, "
-            f"{summary.seconds:.1f} s</p><table><tr><th></th><th>clip</th><th>marker RMS (mm)</th>"
-            "<th>foot skating (mm)</th><th>keys ratio</th><th>seconds</th><th>outputs</th><th>error, or why suspect</th></tr>"
-            + "".join(cells) + "</table>")
