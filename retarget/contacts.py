@@ -275,23 +275,29 @@ def detect_contacts(positions: np.ndarray, rate: float, *, options: ContactOptio
     h_on, v_on = options.height * size, options.speed * size
     h_off, v_off = h_on * options.exit_height_factor, v_on * options.exit_factor
     drift = options.max_drift * size
-    enter = (h < h_on) & (v < v_on)
-    stay = (h < h_off) & (v < v_off)
+    enter = ((h < h_on) & (v < v_on)).tolist()
+    stay = ((h < h_off) & (v < v_off)).tolist()
+    xy = x[..., :2].tolist()
     out = np.zeros((F, P), bool)
-    state = enter[0].copy()
-    total = np.where(state[:, None], x[0, :, :2], 0.0)  # running sum and count of the phase's (x, y)
-    count = state.astype(float)
-    out[0] = state
-    for f in range(1, F):
-        # a point that keeps creeping (a foot rolling over it) leaves contact once it is ``max_drift``
-        # from the mean of its phase so far (noise alone rarely gets that far from a mean)
-        mean = total / np.maximum(count, 1.0)[:, None]
-        moved = np.linalg.norm(x[f, :, :2] - mean, axis=1) > drift
-        new = np.where(state, stay[f] & ~moved, enter[f])
-        total = np.where(new[:, None], np.where(state[:, None] & new[:, None], total, 0.0) + x[f, :, :2], 0.0)
-        count = np.where(new, np.where(state & new, count, 0.0) + 1.0, 0.0)
-        state = new
-        out[f] = state
+    # the hysteresis is a state machine over frames; on a handful of points, plain floats per point
+    # run it ~10x faster than numpy operations on (P,) rows
+    for p in range(P):
+        state = enter[0][p]
+        sx = sy = n = 0.0  # running sum and count of the phase's (x, y)
+        column = out[:, p]
+        for f in range(F):
+            px, py = xy[f][p]
+            if f and state:
+                # a point that keeps creeping (a foot rolling over it) leaves contact once it is
+                # ``max_drift`` from the mean of its phase so far (noise alone rarely gets that far)
+                state = stay[f][p] and not (px - sx / n) ** 2 + (py - sy / n) ** 2 > drift * drift
+                if not state:
+                    sx = sy = n = 0.0
+            elif f:
+                state = enter[f][p]
+            if state:
+                sx, sy, n = sx + px, sy + py, n + 1.0
+            column[f] = state
     gap, dur = round(options.min_gap * rate), max(round(options.min_duration * rate), 1)
     for p in range(P):
         phases = contact_phases(out[:, p])
@@ -364,7 +370,8 @@ def contacts_per_foot(contacts: np.ndarray, points: Sequence[ContactPoint]) -> n
     return out
 
 
-def detect_foot_contacts(motion: Motion, *, options: ContactOptions = ContactOptions()) -> np.ndarray:
+def detect_foot_contacts(motion: Motion, *, options: ContactOptions = ContactOptions(),
+                         positions: np.ndarray | None = None) -> np.ndarray:
     """Foot contacts ``(F, 2)`` bool (left, right) of a motion on any skeleton, by :func:`detect_contacts`.
 
     For skeletons without sole points (a BVH file, a retargeted character): the foot joints found by
@@ -372,6 +379,7 @@ def detect_foot_contacts(motion: Motion, *, options: ContactOptions = ContactOpt
     thresholds scale with the rest-pose height of the root above the feet (a leg length). A foot is in
     contact where any of its joints is; a side without foot joints never is. The transfer knows the
     contacts it planted: pass those on (:func:`contacts_per_foot`) rather than detecting them again.
+    ``positions (F, J, 3)``: the motion's joint positions if the caller has them (default: its FK).
     """
     sk = motion.skeleton
     left, right = foot_joints(sk)
@@ -382,7 +390,7 @@ def detect_foot_contacts(motion: Motion, *, options: ContactOptions = ContactOpt
     rest = rest_pose(sk)[0]
     leg = float(rest[sk.roots[0], 2] - rest[joints, 2].min())
     size = leg / REFERENCE_LEG_LENGTH if leg > 0 else 1.0
-    pos = motion.joint_positions()[:, joints]
+    pos = (motion.joint_positions() if positions is None else np.asarray(positions, float))[:, joints]
     found = detect_contacts(pos, motion.rate, options=options, size=size)
     out[:, 0] = found[:, :len(left)].any(axis=1)
     out[:, 1] = found[:, len(left):].any(axis=1)

@@ -17,7 +17,8 @@ from mocap.io.gltf_curves import NLERP_CHECKED
 from mocap.kinematics import attached_point_positions, forward_kinematics
 from retarget.contacts import contact_key_frames
 from retarget.keyframes import extract_keyframes, measurement_points
-from retarget.keyframes.spline_search import clamped_slopes
+from retarget.keyframes.channel_kinematics import channel_joint_positions
+from retarget.keyframes.spline_search import SplinePlayer, clamped_slopes
 
 TOL = 0.010
 SLACK = 1e-9
@@ -91,6 +92,38 @@ def test_clamped_slopes_are_scipys():
     for n in range(5):
         np.testing.assert_allclose(got[n], CubicSpline(t[n], y[n], axis=0, bc_type="clamped")(t[n], 1),
                                    atol=1e-12)
+
+
+def test_clamped_slopes_with_given_end_slopes_are_scipys():
+    rng = np.random.default_rng(5)
+    t = np.sort(rng.uniform(0, 3, (4, 9)), axis=1)
+    y = rng.normal(size=(4, 9, 2))
+    start, end = rng.normal(size=(4, 2)), rng.normal(size=(4, 2))
+    got = clamped_slopes(t, y, start, end)
+    for n in range(4):
+        for c in range(2):
+            ref = CubicSpline(t[n], y[n, :, c], bc_type=((1, start[n, c]), (1, end[n, c])))(t[n], 1)
+            np.testing.assert_allclose(got[n, :, c], ref, atol=1e-12)
+
+
+def test_local_removal_errors_match_the_exact_ones(walk):
+    """Trying a key's removal solves the slopes of its neighbourhood only (and measures in float32):
+    the same worst errors as solving the whole spline again, to far below a decision's resolution."""
+    m, _ = walk
+    player = SplinePlayer(m, measurement_points(m.skeleton), TOL)
+    for step in (3, 7):
+        keys = np.unique(np.r_[np.arange(0, m.n_frames, step), m.n_frames - 1])
+        cand = np.arange(1, keys.size - 1)
+        exact = player.removal_errors_exact(keys, cand)
+        local = player.removal_errors(keys, cand)
+        assert exact.max() > 0.05  # the trials measure something
+        np.testing.assert_allclose(local, exact, rtol=1e-3, atol=1e-4)
+        np.testing.assert_allclose(player.frame_errors(keys, single=True), player.frame_errors(keys), atol=1e-3)
+
+
+def test_channel_joint_positions_are_the_reference_fk(walk):
+    m, _ = walk
+    np.testing.assert_allclose(channel_joint_positions(m.skeleton, m.q), m.joint_positions(), atol=1e-12)
 
 
 def test_spline_refuses_per_joint_keys_and_unknown_interpolations(walk):

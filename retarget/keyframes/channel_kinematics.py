@@ -10,13 +10,15 @@ first ``(C, J, B)``, where stacked 3×3 matrix products over small trailing axes
 
 from __future__ import annotations
 
+import copy
+
 import numpy as np
 
-from mocap.channels import Channels, channel_layout
+from mocap.channels import Channels, channel_layout, channels_from_q
 from mocap.quaternions import quaternion_from_matrix
 from mocap.skeleton import Skeleton
 
-__all__ = ["ChannelKinematics"]
+__all__ = ["ChannelKinematics", "channel_joint_positions"]
 
 
 def _qmul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
@@ -72,6 +74,14 @@ class ChannelKinematics:
         self.point_joint = np.asarray(points[0], dtype=np.int64)
         self.point_offset = np.asarray(points[1], dtype=float).reshape(-1, 3)
 
+    def single_precision(self) -> ChannelKinematics:
+        """A copy that computes in float32 (from float32 channels): ~2.5× faster, ~1e-6 m off — for
+        trials whose outcome is measured again in double precision."""
+        out = copy.copy(self)
+        for name in ("rest", "offsets", "trans_map", "point_offset"):
+            setattr(out, name, getattr(self, name).astype(np.float32))
+        return out
+
     def positions(self, ch: Channels) -> np.ndarray:
         """``(B, P, 3)`` metres for channels ``ch.rot (B, R, 4)`` (unit quaternions), ``ch.trans (B, T)``."""
         B = ch.rot.shape[0]
@@ -93,3 +103,11 @@ class ChannelKinematics:
         off = self.point_offset.T[:, :, None]  # (3, P, 1)
         out = _rotate(q[:, pj], off) + t[:, pj]  # (3, P, B)
         return out.transpose(2, 1, 0)
+
+
+def channel_joint_positions(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
+    """Joint positions ``(F, J, 3)`` metres of DOF values ``q (F, D)``: what
+    :func:`mocap.kinematics.joint_positions` gives, by quaternions (~3× faster)."""
+    J = skeleton.n_joints
+    kin = ChannelKinematics(skeleton, (np.arange(J), np.zeros((J, 3))))
+    return kin.positions(channels_from_q(kin.layout, np.asarray(q, float)))

@@ -74,6 +74,7 @@ from mocap.kinematics import attached_point_positions, forward_kinematics
 from mocap.motion import Motion
 from mocap.spline_tangents import secant_tangents, spline_tangents
 from retarget.contacts import contact_key_frames, detect_foot_contacts
+from retarget.keyframes.channel_kinematics import channel_joint_positions
 from retarget.keyframes.search import search_keys
 from retarget.keyframes.span_errors import (
     JointSpanErrors,
@@ -180,7 +181,7 @@ def _resolve_contacts(motion: Motion, contacts) -> np.ndarray | None:
         return None
     if isinstance(contacts, str):
         if contacts == "auto":
-            return detect_foot_contacts(motion)
+            return detect_foot_contacts(motion, positions=channel_joint_positions(motion.skeleton, motion.q))
         if contacts == "none":
             return None
         raise SpecificationError(f"contacts must be 'auto', 'none', None or an (F, 2) bool array, got {contacts!r}")

@@ -27,24 +27,30 @@ from scipy.interpolate import CubicSpline
 
 from mocap.channels import Channels, channel_layout, channels_from_q
 from mocap.motion import Motion
-from mocap.spline_tangents import hemisphere_signs
+from mocap.spline_tangents import hemisphere_signs, spline_derivatives
 from retarget.keyframes.channel_kinematics import ChannelKinematics
 
 __all__ = ["SplinePlayer", "spline_key_frames"]
 
 #: Keys on each side of a removed key whose frames are re-measured when it is tried.
 WINDOW = 3
+#: Keys beyond the window on each side whose slopes are solved again when a key is tried (the ones
+#: farther out keep the current spline's slopes: off by (2 − √3)^EXTRA ≈ 0.5 % of the change).
+EXTRA = 4
 #: Refine–prune rounds before the search only refines.
 _ROUNDS = 3
 
 
-def clamped_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
-    """Slopes ``(N, K, C)`` at the knots of the C² cubic splines with zero end slopes, batched.
+def clamped_slopes(t: np.ndarray, y: np.ndarray, start: np.ndarray | None = None,
+                   end: np.ndarray | None = None) -> np.ndarray:
+    """Slopes ``(N, K, C)`` at the knots of the C² cubic splines with given end slopes, batched.
 
-    ``t (N, K)`` increasing knot times (s), ``y (N, K, C)`` values; ``K ≥ 3``. Continuity of the second
-    derivative at each interior knot gives ``hᵢ mᵢ₋₁ + 2(hᵢ₋₁ + hᵢ) mᵢ + hᵢ₋₁ mᵢ₊₁ = 3(hᵢ δᵢ₋₁ + hᵢ₋₁ δᵢ)``
-    (``h`` the intervals to the left, ``δ`` the secants), a tridiagonal system solved for all N splines
-    at once by elimination (diagonally dominant: no pivoting). The same slopes as
+    ``t (N, K)`` increasing knot times (s), ``y (N, K, C)`` values; ``K ≥ 3``; ``start``, ``end``
+    ``(N, C)`` the slopes at the first and last knots (default zero: the clamped spline). Continuity of
+    the second derivative at each interior knot gives
+    ``hᵢ mᵢ₋₁ + 2(hᵢ₋₁ + hᵢ) mᵢ + hᵢ₋₁ mᵢ₊₁ = 3(hᵢ δᵢ₋₁ + hᵢ₋₁ δᵢ)`` (``h`` the intervals to the left,
+    ``δ`` the secants), a tridiagonal system solved for all N splines at once by elimination
+    (diagonally dominant: no pivoting). With zero ends, the same slopes as
     ``scipy.interpolate.CubicSpline(bc_type="clamped")``.
     """
     h = np.diff(t, axis=1)  # (N, K-1)
@@ -53,16 +59,22 @@ def clamped_slopes(t: np.ndarray, y: np.ndarray) -> np.ndarray:
     sup = h[:, :-1]  # of m_{i+1}
     diag = 2.0 * (h[:, :-1] + h[:, 1:])
     rhs = 3.0 * (h[:, 1:, None] * delta[:, :-1] + h[:, :-1, None] * delta[:, 1:])
+    m = np.zeros_like(y)
+    if start is not None:  # known end slopes move to the right-hand side of the first and last rows
+        m[:, 0] = start
+        rhs[:, 0] -= sub[:, 0, None] * start
+    if end is not None:
+        m[:, -1] = end
+        rhs[:, -1] -= sup[:, -1, None] * end
     n = diag.shape[1]
     c = np.empty_like(diag)
     d = np.empty_like(rhs)
     c[:, 0] = sup[:, 0] / diag[:, 0]
     d[:, 0] = rhs[:, 0] / diag[:, 0, None]
-    for k in range(1, n):  # m_0 = m_{K-1} = 0 drop out of the first and last rows
+    for k in range(1, n):
         den = diag[:, k] - sub[:, k] * c[:, k - 1]
         c[:, k] = sup[:, k] / den
         d[:, k] = (rhs[:, k] - sub[:, k, None] * d[:, k - 1]) / den[:, None]
-    m = np.zeros_like(y)
     m[:, n] = d[:, n - 1]
     for k in range(n - 2, -1, -1):
         m[:, k + 1] = d[:, k] - c[:, k, None] * m[:, k + 2]
@@ -77,6 +89,15 @@ def _hermite_at(t: np.ndarray, y: np.ndarray, m: np.ndarray, tq: np.ndarray) -> 
     u2, u3 = u * u, u * u * u
     return ((2 * u3 - 3 * u2 + 1) * y[i] + (u3 - 2 * u2 + u) * h[:, None] * m[i]
             + (3 * u2 - 2 * u3) * y[i + 1] + (u3 - u2) * h[:, None] * m[i + 1])
+
+
+def _hermite_rows(t0: np.ndarray, t1: np.ndarray, y0: np.ndarray, y1: np.ndarray, m0: np.ndarray,
+                  m1: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    """Each row's cubic Hermite piece, from ``(t0, y0, m0)`` to ``(t1, y1, m1)``, at its ``tq``: ``(N, C)``."""
+    h = (t1 - t0)[:, None]
+    u = (tq[:, None] - t0[:, None]) / h
+    u2, u3 = u * u, u * u * u
+    return ((2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0 + (3 * u2 - 2 * u3) * y1 + (u3 - u2) * h * m1)
 
 
 class SplinePlayer:
@@ -95,6 +116,10 @@ class SplinePlayer:
         self.times = np.arange(motion.n_frames) / motion.rate
         self.kin = ChannelKinematics(motion.skeleton, points)
         self.ref = self.kin.positions(ch)  # (F, P, 3)
+        # removal trials only decide which keys to try to drop, and every frame is measured again in
+        # double precision before the search ends: single precision is enough for them (~1e-6 m)
+        self.kin32 = self.kin.single_precision()
+        self.ref32 = self.ref.astype(np.float32)
         self.tolerance = float(tolerance)
 
     def _values(self, keys: np.ndarray) -> np.ndarray:
@@ -123,23 +148,29 @@ class SplinePlayer:
         u = ((t - tk[0]) / (tk[1] - tk[0]))[:, None]
         return v[0] + (3 * u ** 2 - 2 * u ** 3) * (v[1] - v[0])
 
-    def _errors(self, played: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    def _errors(self, played: np.ndarray, frames: np.ndarray, single: bool = False) -> np.ndarray:
+        """``(N,)`` normalised errors of the ``played (N, 4R + T)`` channel values at ``frames (N,)``."""
         R = self.n_rot
+        if single:
+            played = played.astype(np.float32)
         rot = played[:, :4 * R].reshape(-1, R, 4)
         rot = rot / np.linalg.norm(rot, axis=-1, keepdims=True)
-        pos = self.kin.positions(Channels(rot, played[:, 4 * R:]))
-        return np.sqrt(np.sum((pos - self.ref[frames]) ** 2, axis=-1)).max(axis=-1) / self.tolerance
+        kin, ref = (self.kin32, self.ref32) if single else (self.kin, self.ref)
+        pos = kin.positions(Channels(rot, played[:, 4 * R:]))
+        return np.sqrt(np.sum((pos - ref[frames]) ** 2, axis=-1)).max(axis=-1) / self.tolerance
 
-    def frame_errors(self, keys: np.ndarray) -> np.ndarray:
-        """``(F,)`` normalised error of every frame with the spline through ``keys``."""
+    def frame_errors(self, keys: np.ndarray, single: bool = False) -> np.ndarray:
+        """``(F,)`` normalised error of every frame with the spline through ``keys`` (``single``: in
+        float32, ~1e-4 of the tolerance off, for rounds that are checked again)."""
         frames = np.arange(self.times.size)
-        return self._errors(self._play(keys, frames), frames)
+        return self._errors(self._play(keys, frames), frames, single)
 
-    def removal_errors(self, keys: np.ndarray, cand: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    def removal_errors_exact(self, keys: np.ndarray, cand: np.ndarray, window: int = WINDOW) -> np.ndarray:
         """``(n,)``: the worst normalised error near key ``keys[cand[n]]`` once it is removed.
 
         Measured on the frames from the key ``window`` keys before to the one ``window`` after, with
-        the spline through all the other keys (exact there; farther frames change little).
+        the spline through all the other keys (every slope solved again: exact there; farther frames
+        change little). Costs O(n · K); :meth:`removal_errors` is the local, O(n) version.
         """
         K = keys.size
         cand = np.asarray(cand, dtype=np.int64)
@@ -161,13 +192,65 @@ class SplinePlayer:
         np.maximum.at(out, np.concatenate(owner), err)
         return out
 
+    def removal_errors(self, keys: np.ndarray, cand: np.ndarray, window: int = WINDOW) -> np.ndarray:
+        """:meth:`removal_errors_exact`, with the slopes solved again only near each removed key.
+
+        A removal changes the slopes by a factor ``2 − √3`` less per key away from it, so only the
+        slopes of the ``window + EXTRA`` keys on each side are solved again, the two beyond them held
+        at the current spline's: off by ``(2 − √3)^EXTRA`` of the change at the measured frames, which
+        the search's final measurement of every frame makes exact. Interior keys only (``0 < cand <
+        K − 1``: the first and last keys are forced); short key lists and exact quaternion
+        orthogonality (where the readers' hemisphere rule resets) take the exact path.
+        """
+        K = keys.size
+        cand = np.asarray(cand, dtype=np.int64)
+        half = window + EXTRA
+        width = 2 * half + 1  # keys in a candidate's neighbourhood, itself included
+        q = self.rot[keys]  # (K, R, 4)
+        near = np.sum(q[1:] * q[:-1], axis=-1)  # (K-1, R)
+        skip = np.sum(q[2:] * q[:-2], axis=-1)  # (K-2, R)
+        if K < width + 1 or cand.size == 0 or not (np.all(near != 0.0) and np.all(skip != 0.0)):
+            return self.removal_errors_exact(keys, cand, window)
+        tk = self.times[keys]
+        values = self._values(keys)  # (K, C), the readers' signs with every key
+        slopes = spline_derivatives(tk, values)  # one long system: scipy's banded solver
+        # without key c, the keys after it flip (per rotation) by how the sign chain over c changes
+        flip = np.sign(skip[cand - 1] * near[cand - 1] * near[cand])  # (n, R)
+        flip = np.concatenate([np.repeat(flip, 4, axis=1), np.ones((cand.size, values.shape[1] - 4 * self.n_rot))],
+                              axis=1)  # (n, C)
+        lo = np.clip(cand - half, 0, K - width)
+        idx = lo[:, None] + np.arange(width)
+        idx = idx[idx != cand[:, None]].reshape(cand.size, width - 1)  # (n, 2·half)
+        sign = np.where((idx > cand[:, None])[..., None], flip[:, None, :], 1.0)  # (n, 2·half, C)
+        v = values[idx] * sign
+        t = tk[idx]
+        m = clamped_slopes(t, v, slopes[idx[:, 0]] * sign[:, 0], slopes[idx[:, -1]] * sign[:, -1])
+        first, last = keys[np.maximum(cand - window, 0)], keys[np.minimum(cand + window, K - 1)]
+        counts = last - first + 1
+        owner = np.repeat(np.arange(cand.size), counts)
+        frames = first[owner] + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
+        span = np.clip(np.searchsorted(keys, frames, side="right") - 1, 0, K - 2)
+        i = np.clip(span - lo[owner] - (span >= cand[owner]), 0, width - 3)
+        played = _hermite_rows(t[owner, i], t[owner, i + 1], v[owner, i], v[owner, i + 1], m[owner, i],
+                               m[owner, i + 1], self.times[frames])
+        out = np.zeros(cand.size)
+        np.maximum.at(out, owner, self._errors(played, frames, single=True))
+        return out
+
 
 def _refine(player: SplinePlayer, keys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Add the worst frame of every span over the bound until none is: ``(keys, frame errors)``."""
+    """Add the worst frame of every span over the bound until none is: ``(keys, frame errors)``.
+
+    Rounds are measured in single precision until none is over, then once more in double precision
+    (the result's measure), and go on from there if a frame is over after all."""
+    single = True
     while True:
-        err = player.frame_errors(keys)
+        err = player.frame_errors(keys, single)
         bad = err > 1.0
         if not bad.any():
+            if single:
+                single = False
+                continue
             return keys, err
         span = np.clip(np.searchsorted(keys, np.arange(err.size), side="right") - 1, 0, keys.size - 2)
         spans = np.unique(span[bad])
