@@ -56,6 +56,42 @@ def _as_frames(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, bool]:
     return q2, single
 
 
+# The traversal below keeps every per-frame quantity component first — a rotation as ``(3, 3, F)``, a
+# vector as ``(3, F)`` — so that each numpy operation runs over the frames in its inner loop (frames
+# last), and products with a joint's constant matrices are BLAS products ``(3, 3) @ (3, F)``. With the
+# frames first, numpy's stacked 3×3 products and broadcasts loop over threes and cost ~10× more.
+
+def _apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R v`` for rotations ``R (3, 3, F)`` and a vector ``v (3,)`` or vectors ``(3, F)``: ``(3, F)``."""
+    v = v[:, None] if v.ndim == 1 else v
+    return R[:, 0] * v[0] + R[:, 1] * v[1] + R[:, 2] * v[2]
+
+
+def _times(R: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """``R B`` for rotations ``R (3, 3, F)`` and a constant ``B (3, 3)``: ``(3, 3, F)``."""
+    return np.einsum("abf,bc->acf", R, B)
+
+
+def _turned(R: np.ndarray, axis: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """``R · Rot(axis, θ)`` for ``R (3, 3, F)``, a unit ``axis (3,)`` and ``cos θ``, ``sin θ`` ``(F,)``.
+
+    About a coordinate axis (most DOFs) only the two other columns of ``R`` mix; otherwise Rodrigues'
+    formula multiplied out, ``R Rot = cos θ · R + (1 − cos θ) · (R a) aᵀ + sin θ · R [a]×``. No
+    per-frame rotation matrix is built."""
+    k = int(np.argmax(np.abs(axis)))
+    if abs(axis[k]) == 1.0:
+        sin = sin if axis[k] > 0 else -sin
+        i, j = (k + 1) % 3, (k + 2) % 3  # Rot about e_k turns e_i towards e_j
+        out = np.empty_like(R)
+        out[:, k] = R[:, k]
+        out[:, i] = cos * R[:, i] + sin * R[:, j]
+        out[:, j] = cos * R[:, j] - sin * R[:, i]
+        return out
+    Ra = _apply(R, axis)  # (3, F)
+    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return cos * R + ((1.0 - cos) * Ra)[:, None, :] * axis[None, :, None] + sin * _times(R, K)
+
+
 def forward_kinematics_full(skeleton: Skeleton, q: np.ndarray) -> FKResult:
     """Forward kinematics with per-DOF world axes and pivots.
 
@@ -66,49 +102,42 @@ def forward_kinematics_full(skeleton: Skeleton, q: np.ndarray) -> FKResult:
     """
     q, _ = _as_frames(skeleton, q)
     F, J, D = q.shape[0], skeleton.n_joints, skeleton.n_dofs
-    world_R = np.empty((F, J, 3, 3))
-    world_t = np.empty((F, J, 3))
-    axis_w = np.empty((F, D, 3))
-    pivot_w = np.empty((F, D, 3))
+    qT = np.ascontiguousarray(q.T)  # (D, F)
+    world_R = np.empty((J, 3, 3, F))
+    world_t = np.empty((J, 3, F))
+    axis_w = np.empty((D, 3, F))
+    pivot_w = np.empty((D, 3, F))
     rot = skeleton.dof_is_rotation
-    # All rotation DOF matrices in one vectorised call: (F, D, 3, 3); identity for translations.
-    R_dof = matrix_from_axis_angle(skeleton.dof_axis, np.where(rot, q, 0.0))
+    cos, sin = np.cos(qT), np.sin(qT)
     d0 = 0
     for j in range(J):
-        dofs = skeleton.joint_dofs[j]
+        dofs = range(d0, d0 + len(skeleton.joint_dofs[j]))
         p = skeleton.parents[j]
-        if p >= 0:
-            parent_R, parent_t = world_R[:, p], world_t[:, p]
-        else:
-            parent_R, parent_t = None, None
         # translation part, in the parent frame
-        t_local = np.broadcast_to(skeleton.offsets[j], (F, 3)).copy()
-        for k, _d in enumerate(dofs):
-            if not rot[d0 + k]:
-                t_local += q[:, d0 + k, None] * skeleton.dof_axis[d0 + k]
-        if parent_R is None:
-            origin = t_local
-            R = np.broadcast_to(skeleton.rest_rotations[j], (F, 3, 3)).copy()
+        moves = [i for i in dofs if not rot[i]]
+        t_local = skeleton.offsets[j][:, None] + skeleton.dof_axis[moves].T @ qT[moves] if moves \
+            else skeleton.offsets[j]
+        if p < 0:
+            origin = np.broadcast_to(np.reshape(t_local, (3, -1)), (3, F)).copy()
+            R = np.broadcast_to(skeleton.rest_rotations[j][:, :, None], (3, 3, F)).copy()
         else:
-            origin = np.einsum("fab,fb->fa", parent_R, t_local) + parent_t
-            R = parent_R @ skeleton.rest_rotations[j]
-        for k, _d in enumerate(dofs):
-            i = d0 + k
+            origin = _apply(world_R[p], np.asarray(t_local, float)) + world_t[p]
+            R = _times(world_R[p], skeleton.rest_rotations[j])
+        for i in dofs:
+            pivot_w[i] = origin
             if rot[i]:
-                axis_w[:, i] = R @ skeleton.dof_axis[i]
-                pivot_w[:, i] = origin
-                R = R @ R_dof[:, i]
+                axis_w[i] = _apply(R, skeleton.dof_axis[i])
+                R = _turned(R, skeleton.dof_axis[i], cos[i], sin[i])
             else:
-                axis_w[:, i] = skeleton.dof_axis[i] if parent_R is None else parent_R @ skeleton.dof_axis[i]
-                pivot_w[:, i] = origin
-        world_R[:, j] = R
-        world_t[:, j] = origin
+                axis_w[i] = skeleton.dof_axis[i][:, None] if p < 0 else _apply(world_R[p], skeleton.dof_axis[i])
+        world_R[j] = R
+        world_t[j] = origin
         d0 += len(dofs)
     T = np.zeros((F, J, 4, 4))
-    T[..., :3, :3] = world_R
-    T[..., :3, 3] = world_t
+    T[..., :3, :3] = world_R.transpose(3, 0, 1, 2)
+    T[..., :3, 3] = world_t.transpose(2, 0, 1)
     T[..., 3, 3] = 1.0
-    return FKResult(T, axis_w, pivot_w)
+    return FKResult(T, np.ascontiguousarray(axis_w.transpose(2, 0, 1)), np.ascontiguousarray(pivot_w.transpose(2, 0, 1)))
 
 
 def forward_kinematics(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:

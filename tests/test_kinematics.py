@@ -56,6 +56,24 @@ def test_vectorised_fk_equals_recursive_matrix_stack(rig):
         np.testing.assert_allclose(T[f], forward_kinematics_matrix_stack(sk, q[f]), atol=1e-12)
 
 
+def test_vectorised_fk_equals_matrix_stack_on_skewed_axes_and_slides():
+    """Axes off the coordinate axes (Rodrigues' path), negative coordinate axes and translation DOFs."""
+    rng = np.random.default_rng(3)
+    axes = rng.normal(size=(6, 3))
+    axes /= np.linalg.norm(axes, axis=1, keepdims=True)
+    dofs = (
+        (Dof("tx", "translation", (1, 0, 0)), Dof("tz", "translation", (0, 0, 1)), Dof("r0", "rotation", axes[0])),
+        (Dof("r1", "rotation", axes[1]), Dof("r2", "rotation", (0, -1, 0)), Dof("r3", "rotation", axes[2])),
+        (Dof("slide", "translation", axes[3]), Dof("r4", "rotation", (-1, 0, 0))),
+        (Dof("r5", "rotation", axes[4]),),
+    )
+    sk = Skeleton(("a", "b", "c", "d"), np.array([-1, 0, 1, 1]), rng.normal(size=(4, 3)), None, dofs)
+    q = rng.uniform(-2.0, 2.0, (7, sk.n_dofs))
+    T = forward_kinematics(sk, q)
+    for f in range(len(q)):
+        np.testing.assert_allclose(T[f], forward_kinematics_matrix_stack(sk, q[f]), atol=1e-12)
+
+
 def test_jacobian_matches_central_differences_on_100_human_poses():
     rig = load_rig("human")
     sk, ms = rig.skeleton, rig.markers

@@ -25,6 +25,8 @@ from mocap.rotations import matrix_from_axis_angle, rotation_vector_from_matrix,
 __all__ = ["project_rotations", "rotation_from_dofs", "unwrap_within_limits"]
 
 _TWO_PI = 2.0 * np.pi
+#: radians of rotation error below which a candidate solves a frame exactly (rounding is ~1e-15)
+_EXACT = 1e-12
 
 
 def rotation_from_dofs(axes: np.ndarray, q: np.ndarray) -> np.ndarray:
@@ -114,14 +116,27 @@ def project_rotations(axes: np.ndarray, R_des: np.ndarray, lower: np.ndarray, up
         starts.extend(_euler_init(axes, R_des, lower, upper) or [])
     cands: list[np.ndarray] = []
     costs: list[np.ndarray] = []
+    best = np.full(F, np.inf)
+
+    def add(q0: np.ndarray) -> None:
+        # a start is refined only on the frames it does not solve exactly and no earlier start did:
+        # where one is exact, a start that is not only adds a worse candidate (ties need exactness)
+        q = np.clip(q0, lower, upper)
+        cost = _cost(axes, q, R_des)
+        todo = np.flatnonzero((cost > _EXACT) & (best > _EXACT))
+        if todo.size:
+            q[todo] = _refine(axes, R_des[todo], q[todo], lower, upper, iterations)
+            cost[todo] = _cost(axes, q[todo], R_des[todo])
+        cands.append(q)
+        costs.append(cost)
+        np.minimum(best, cost, out=best)
+
     for q0 in starts:
-        cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
-        costs.append(_cost(axes, cands[-1], R_des))
-    if q_init is None and (not costs or np.min(costs, axis=0).max() > 1e-12):
+        add(q0)
+    if q_init is None and best.max() > _EXACT:
         rv = rotation_vector_from_matrix(R_des)
         for q0 in (np.linalg.lstsq(axes.T, rv.T, rcond=None)[0].T, np.zeros((F, D))):
-            cands.append(_refine(axes, R_des, np.clip(q0, lower, upper), lower, upper, iterations))
-            costs.append(_cost(axes, cands[-1], R_des))
+            add(q0)
     C, K = np.stack(cands), np.stack(costs)  # (S, F, D), (S, F)
     best_cost = K.min(axis=0)
     choice = _continuous_choice(C, K <= best_cost + 1e-9, preferred=0 if hint is not None else None)
