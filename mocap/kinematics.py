@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from mocap.rotations import matrix_from_axis_angle
+from mocap.rotations import matrix_from_axis_angle, times_axis_rotation
 from mocap.skeleton import Skeleton
 
 __all__ = [
@@ -72,26 +72,6 @@ def _times(R: np.ndarray, B: np.ndarray) -> np.ndarray:
     return np.einsum("abf,bc->acf", R, B)
 
 
-def _turned(R: np.ndarray, axis: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
-    """``R · Rot(axis, θ)`` for ``R (3, 3, F)``, a unit ``axis (3,)`` and ``cos θ``, ``sin θ`` ``(F,)``.
-
-    About a coordinate axis (most DOFs) only the two other columns of ``R`` mix; otherwise Rodrigues'
-    formula multiplied out, ``R Rot = cos θ · R + (1 − cos θ) · (R a) aᵀ + sin θ · R [a]×``. No
-    per-frame rotation matrix is built."""
-    k = int(np.argmax(np.abs(axis)))
-    if abs(axis[k]) == 1.0:
-        sin = sin if axis[k] > 0 else -sin
-        i, j = (k + 1) % 3, (k + 2) % 3  # Rot about e_k turns e_i towards e_j
-        out = np.empty_like(R)
-        out[:, k] = R[:, k]
-        out[:, i] = cos * R[:, i] + sin * R[:, j]
-        out[:, j] = cos * R[:, j] - sin * R[:, i]
-        return out
-    Ra = _apply(R, axis)  # (3, F)
-    K = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    return cos * R + ((1.0 - cos) * Ra)[:, None, :] * axis[None, :, None] + sin * _times(R, K)
-
-
 def forward_kinematics_full(skeleton: Skeleton, q: np.ndarray) -> FKResult:
     """Forward kinematics with per-DOF world axes and pivots.
 
@@ -127,7 +107,7 @@ def forward_kinematics_full(skeleton: Skeleton, q: np.ndarray) -> FKResult:
             pivot_w[i] = origin
             if rot[i]:
                 axis_w[i] = _apply(R, skeleton.dof_axis[i])
-                R = _turned(R, skeleton.dof_axis[i], cos[i], sin[i])
+                R = times_axis_rotation(R, skeleton.dof_axis[i], cos[i], sin[i])
             else:
                 axis_w[i] = skeleton.dof_axis[i][:, None] if p < 0 else _apply(world_R[p], skeleton.dof_axis[i])
         world_R[j] = R

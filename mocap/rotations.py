@@ -19,6 +19,7 @@ __all__ = [
     "rotation_vector_from_matrix",
     "skew",
     "tait_bryan_angles",
+    "times_axis_rotation",
     "wrap_angle",
 ]
 
@@ -130,24 +131,59 @@ def wrap_angle(a: npt.ArrayLike) -> np.ndarray:
     return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def matrix_from_axes_angles(axes: npt.ArrayLike, angles: npt.ArrayLike) -> np.ndarray:
+def matrix_from_axes_angles(axes: npt.ArrayLike, angles: npt.ArrayLike, *,
+                            moving_axes: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
     """Product ``R(a₁, θ₁) R(a₂, θ₂) …`` of rotations about ordered axes (a joint's rotation DOFs).
 
     Parameters
     ----------
     axes : ndarray (K, 3), unit vectors, in the order the rotations are applied (outermost first)
     angles : ndarray (..., K), radians
+    moving_axes : also return the axes as the product turns them, ``[a₁, R₁a₂, R₁R₂a₃, …]`` — the
+        moving-axis Jacobian of the product's orientation
 
     Returns
     -------
-    ndarray (..., 3, 3); the identity for ``K = 0``
+    ndarray (..., 3, 3); the identity for ``K = 0``; with ``moving_axes`` also ndarray (..., 3, K)
     """
     axes = np.asarray(axes, dtype=float).reshape(-1, 3)
     angles = np.asarray(angles, dtype=float)
-    out = np.broadcast_to(np.eye(3), angles.shape[:-1] + (3, 3)).copy()
-    for k in range(axes.shape[0]):
-        out = out @ matrix_from_axis_angle(axes[k], angles[..., k])
-    return out
+    lead = angles.shape[:-1]
+    K = axes.shape[0]
+    theta = angles.reshape(-1, K).T  # (K, N): component first, see times_axis_rotation
+    N = theta.shape[1]
+    R = np.zeros((3, 3, N))
+    R[0, 0] = R[1, 1] = R[2, 2] = 1.0
+    moved = np.empty((3, K, N))
+    cos, sin = np.cos(theta), np.sin(theta)
+    for k in range(K):
+        if moving_axes:
+            moved[:, k] = R[:, 0] * axes[k, 0] + R[:, 1] * axes[k, 1] + R[:, 2] * axes[k, 2]
+        R = times_axis_rotation(R, axes[k], cos[k], sin[k])
+    out = R.transpose(2, 0, 1).reshape(lead + (3, 3))
+    return (out, moved.transpose(2, 0, 1).reshape(lead + (3, K))) if moving_axes else out
+
+
+def times_axis_rotation(R: np.ndarray, axis: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
+    """``R · R(axis, θ)`` for rotations stored component first, ``R (3, 3, N)``, a unit ``axis (3,)``
+    and ``cos θ``, ``sin θ`` ``(N,)``.
+
+    Component first (the N rotations in the innermost axis) because numpy then runs every operation
+    over the N in its inner loop; stacked ``(N, 3, 3)`` products loop over threes, ~10× slower. About a
+    coordinate axis (most DOFs) only the two other columns of ``R`` mix; otherwise it is Rodrigues'
+    formula multiplied out, ``R R(a, θ) = cos θ · R + (1 − cos θ) · (R a) aᵀ + sin θ · R [a]×``.
+    """
+    k = int(np.argmax(np.abs(axis)))
+    if abs(axis[k]) == 1.0:
+        sin = sin if axis[k] > 0 else -sin
+        i, j = (k + 1) % 3, (k + 2) % 3  # R(e_k, θ) turns e_i towards e_j
+        out = np.empty_like(R)
+        out[:, k] = R[:, k]
+        out[:, i] = cos * R[:, i] + sin * R[:, j]
+        out[:, j] = cos * R[:, j] - sin * R[:, i]
+        return out
+    Ra = R[:, 0] * axis[0] + R[:, 1] * axis[1] + R[:, 2] * axis[2]  # (3, N)
+    return cos * R + ((1.0 - cos) * Ra)[:, None, :] * axis[None, :, None] + sin * np.einsum("abn,bc->acn", R, skew(axis))
 
 
 def tait_bryan_angles(axes: npt.ArrayLike, R: npt.ArrayLike, *, first_at_lock: npt.ArrayLike = 0.0

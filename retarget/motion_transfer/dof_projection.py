@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mocap.rotations import matrix_from_axis_angle, rotation_vector_from_matrix, tait_bryan_angles, wrap_angle
+from mocap.rotations import matrix_from_axes_angles, rotation_vector_from_matrix, tait_bryan_angles, wrap_angle
 
 __all__ = ["project_rotations", "rotation_from_dofs", "unwrap_within_limits"]
 
@@ -31,11 +31,7 @@ _EXACT = 1e-12
 
 def rotation_from_dofs(axes: np.ndarray, q: np.ndarray) -> np.ndarray:
     """``R(a₁, q₁) R(a₂, q₂) ⋯`` for ``axes (D, 3)`` and ``q (F, D)`` radians -> ``(F, 3, 3)``."""
-    q = np.asarray(q, float)
-    R = np.broadcast_to(np.eye(3), q.shape[:1] + (3, 3)).copy()
-    for i in range(axes.shape[0]):
-        R = R @ matrix_from_axis_angle(axes[i], q[:, i])
-    return R
+    return matrix_from_axes_angles(axes, np.asarray(q, float).reshape(-1, np.shape(axes)[0]))
 
 
 def _shift_into(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) -> np.ndarray:
@@ -219,12 +215,8 @@ def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarra
 
 
 def _with_jacobian(axes: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    F, D = q.shape
-    R = np.broadcast_to(np.eye(3), (F, 3, 3)).copy()
-    J = np.empty((F, 3, D))
-    for i in range(D):
-        J[:, :, i] = R @ axes[i]
-        R = R @ matrix_from_axis_angle(axes[i], q[:, i])
+    """``R(q) (F, 3, 3)`` and its orientation Jacobian, the moving axes ``(F, 3, D)``."""
+    R, J = matrix_from_axes_angles(axes, q, moving_axes=True)
     return R, J
 
 
