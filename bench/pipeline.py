@@ -80,6 +80,18 @@ def main() -> None:
         rep = json.loads((d / "transfer.json").read_text())
         out["transfer_quality"] = {k: rep.get(k) for k in ("foot_skating_mm", "floor_penetration_mm",
                                                             "limit_violations", "ik")}
+        # inside the command: the call's own time, without Python's start-up and the file reading
+        keys = json.loads((d / "keys.json").read_text())
+        out["inside"] = {"transfer": {"seconds": rep["seconds"], "frames_per_second": 961 / rep["seconds"]},
+                         "keys": {"seconds": keys["seconds"], "frames_per_second": 961 / keys["seconds"],
+                                  "keys": keys["keys"]}}
+        for name, v in out["inside"].items():
+            print(f"inside {name:9s} {v['seconds']:6.2f} s {v['frames_per_second']:7.0f} frames/s")
+        # the floor of any command's start-up on this machine: the interpreter and numpy alone
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-c", "import numpy"], check=True)
+        out["import_numpy_seconds"] = time.perf_counter() - t0
+        print(f"python -c 'import numpy': {out['import_numpy_seconds']:.2f} s wall (start-up floor)")
         out["loadavg"] = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else None
         print(f"load average {out['loadavg']}")
         print(json.dumps(out))

@@ -12,6 +12,7 @@ import numpy.typing as npt
 __all__ = [
     "AXIS_VECTORS",
     "euler_from_matrix",
+    "matrix_and_moving_axes",
     "matrix_from_axes_angles",
     "matrix_from_axis_angle",
     "matrix_from_euler",
@@ -131,21 +132,25 @@ def wrap_angle(a: npt.ArrayLike) -> np.ndarray:
     return (np.asarray(a, dtype=float) + np.pi) % (2.0 * np.pi) - np.pi
 
 
-def matrix_from_axes_angles(axes: npt.ArrayLike, angles: npt.ArrayLike, *,
-                            moving_axes: bool = False) -> np.ndarray | tuple[np.ndarray, np.ndarray]:
+def matrix_from_axes_angles(axes: npt.ArrayLike, angles: npt.ArrayLike) -> np.ndarray:
     """Product ``R(a₁, θ₁) R(a₂, θ₂) …`` of rotations about ordered axes (a joint's rotation DOFs).
 
     Parameters
     ----------
     axes : ndarray (K, 3), unit vectors, in the order the rotations are applied (outermost first)
     angles : ndarray (..., K), radians
-    moving_axes : also return the axes as the product turns them, ``[a₁, R₁a₂, R₁R₂a₃, …]`` — the
-        moving-axis Jacobian of the product's orientation
 
     Returns
     -------
-    ndarray (..., 3, 3); the identity for ``K = 0``; with ``moving_axes`` also ndarray (..., 3, K)
+    ndarray (..., 3, 3); the identity for ``K = 0``
     """
+    return matrix_and_moving_axes(axes, angles, moving=False)[0]
+
+
+def matrix_and_moving_axes(axes: npt.ArrayLike, angles: npt.ArrayLike, *,
+                           moving: bool = True) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`matrix_from_axes_angles` and the axes as the product turns them, ``[a₁, R₁a₂, R₁R₂a₃, …]``
+    ``(..., 3, K)`` — the moving-axis Jacobian of the product's orientation (empty with ``moving=False``)."""
     axes = np.asarray(axes, dtype=float).reshape(-1, 3)
     angles = np.asarray(angles, dtype=float)
     lead = angles.shape[:-1]
@@ -154,14 +159,13 @@ def matrix_from_axes_angles(axes: npt.ArrayLike, angles: npt.ArrayLike, *,
     N = theta.shape[1]
     R = np.zeros((3, 3, N))
     R[0, 0] = R[1, 1] = R[2, 2] = 1.0
-    moved = np.empty((3, K, N))
+    moved = np.empty((3, K if moving else 0, N))
     cos, sin = np.cos(theta), np.sin(theta)
     for k in range(K):
-        if moving_axes:
+        if moving:
             moved[:, k] = R[:, 0] * axes[k, 0] + R[:, 1] * axes[k, 1] + R[:, 2] * axes[k, 2]
         R = times_axis_rotation(R, axes[k], cos[k], sin[k])
-    out = R.transpose(2, 0, 1).reshape(lead + (3, 3))
-    return (out, moved.transpose(2, 0, 1).reshape(lead + (3, K))) if moving_axes else out
+    return R.transpose(2, 0, 1).reshape(lead + (3, 3)), moved.transpose(2, 0, 1).reshape(lead + (3, moved.shape[1]))
 
 
 def times_axis_rotation(R: np.ndarray, axis: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:

@@ -23,18 +23,27 @@ mm, Z up) and write through a temporary file that is renamed (:mod:`mocap.atomic
 
 from __future__ import annotations
 
+import importlib
 from pathlib import Path
 from types import ModuleType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from mocap.errors import FormatError, SpecificationError
-from mocap.io import bvh, c3d, gltf, gltf_read, mot, trc
 from mocap.io.mot import CoordinateTable
-from mocap.keyframes import Keyframes
+from mocap.lazy_exports import lazy_getattr
 from mocap.markers import Trajectories
 from mocap.motion import Motion
+
+if TYPE_CHECKING:  # imported on first use (below); listed here for type checkers and tools/import_graph.py
+    from mocap.io import bvh, c3d, gltf, gltf_read, trc
+    from mocap.keyframes import Keyframes  # noqa: F401
+
+# the format modules are imported when a file of theirs is first read or written: a command that
+# reads one C3D file does not pay for the BVH, glTF and TRC code (start-up time, issue 19)
+__getattr__ = lazy_getattr(__name__, {name: f"{__name__}.{name}" for name in ("bvh", "c3d", "gltf", "gltf_read", "trc")},
+                           globals())
 
 __all__ = [
     "READERS",
@@ -42,6 +51,7 @@ __all__ = [
     "CoordinateTable",
     "bvh",
     "c3d",
+    "format_module",
     "gltf",
     "gltf_read",
     "load",
@@ -52,13 +62,26 @@ __all__ = [
     "trc",
 ]
 
-#: extension -> module whose ``read(path, **options)`` loads it
-READERS = {".gltf": gltf_read, ".glb": gltf_read, ".bvh": bvh, ".c3d": c3d, ".trc": trc, ".mot": mot, ".sto": mot}
-#: extension -> (accepted object type, module whose ``write(obj, path, **options)`` saves it)
-WRITERS: dict[str, tuple[type | tuple[type, ...], ModuleType]] = {
-    ".gltf": ((Keyframes, Motion), gltf), ".glb": ((Keyframes, Motion), gltf), ".bvh": (Motion, bvh),
-    ".c3d": (Trajectories, c3d), ".trc": (Trajectories, trc),
-    ".mot": (CoordinateTable, mot), ".sto": (CoordinateTable, mot)}
+#: extension -> name of the module whose ``read(path, **options)`` loads it
+READERS = {".gltf": "gltf_read", ".glb": "gltf_read", ".bvh": "bvh", ".c3d": "c3d", ".trc": "trc", ".mot": "mot",
+           ".sto": "mot"}
+#: extension -> (names of the accepted object types, name of the module whose ``write(obj, path,
+#: **options)`` saves it)
+WRITERS: dict[str, tuple[tuple[str, ...], str]] = {
+    ".gltf": (("Keyframes", "Motion"), "gltf"), ".glb": (("Keyframes", "Motion"), "gltf"), ".bvh": (("Motion",), "bvh"),
+    ".c3d": (("Trajectories",), "c3d"), ".trc": (("Trajectories",), "trc"),
+    ".mot": (("CoordinateTable",), "mot"), ".sto": (("CoordinateTable",), "mot")}
+
+
+def _type(name: str) -> type:
+    if name == "Keyframes":  # on first use: mocap.keyframes brings the rigs and channels along
+        return importlib.import_module("mocap.keyframes").Keyframes
+    return {"Motion": Motion, "Trajectories": Trajectories, "CoordinateTable": CoordinateTable}[name]
+
+
+def format_module(name: str) -> ModuleType:
+    """The format module ``mocap.io.<name>`` (imported on first use)."""
+    return importlib.import_module(f"{__name__}.{name}")
 
 
 def _suffix(path: Path, table: dict) -> str:
@@ -76,14 +99,13 @@ def load(path: str | Path, **options: Any) -> Trajectories | Motion | Coordinate
     :class:`SpecificationError` for an invalid option.
     """
     path = Path(path)
-    module = READERS[_suffix(path, READERS)]
-    return module.read(path, **options)
+    return format_module(READERS[_suffix(path, READERS)]).read(path, **options)
 
 
 def parse_bytes(data: bytes, suffix: str, *, source: str | Path | None = None, **options: Any):
     """Like :func:`load` for bytes in memory; ``suffix`` (``".c3d"``) chooses the format."""
     ext = suffix.lower() if suffix.startswith(".") else f".{suffix.lower()}"
-    module = READERS[_suffix(Path(f"x{ext}"), READERS)]
+    module = format_module(READERS[_suffix(Path(f"x{ext}"), READERS)])
     return module.parse(data, source=source or f"<bytes{ext}>", **options)
 
 
@@ -95,13 +117,12 @@ def save(obj: Trajectories | Motion | CoordinateTable, path: str | Path, **optio
     """
     path = Path(path)
     ext = _suffix(path, WRITERS)
-    kind, module = WRITERS[ext]
-    if isinstance(obj, Motion) and kind is Trajectories:
+    kinds, name = WRITERS[ext]
+    if isinstance(obj, Motion) and kinds == ("Trajectories",):
         obj = trajectories_from_motion(obj)
-    if not isinstance(obj, kind):
-        held = " or ".join(k.__name__ for k in (kind if isinstance(kind, tuple) else (kind,)))
-        raise SpecificationError(f"cannot save a {type(obj).__name__} as {ext}; {ext} holds {held}")
-    module.write(obj, path, **options)
+    if not isinstance(obj, tuple(_type(k) for k in kinds)):
+        raise SpecificationError(f"cannot save a {type(obj).__name__} as {ext}; {ext} holds {' or '.join(kinds)}")
+    format_module(name).write(obj, path, **options)
 
 
 def trajectories_from_motion(motion: Motion, *, end_sites: bool = True) -> Trajectories:

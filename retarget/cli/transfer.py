@@ -96,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
     n_map = len(rep["mapping"])
     from_file = sum(1 for v in rep.get("mapping_origin", {}).values() if v == "file")
     print(f"map   {n_map} joints -> {rep['target']}" + (f" ({from_file} from {args.map_file})" if from_file else "")
-          + (f", {len(rep.get('chains', {}))} chain joints" if rep.get("chains") else ""))
+          + (f", {len(rep.get('chains', {}))} chain joints" if rep.get("chains") else "")
+          + f"; transferred in {rep['seconds']:.2f} s ({motion.n_frames / max(rep['seconds'], 1e-9):.0f} frames/s)")
     if rep["mode"] == "humanoid":
         print("feet  skating not measured: " + rep["not_measured"]["foot_skating_mm"]
               if rep["foot_skating_mm"] is None else

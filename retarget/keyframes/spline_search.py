@@ -264,8 +264,15 @@ def _refine(player: SplinePlayer, keys: np.ndarray) -> tuple[np.ndarray, np.ndar
 
 
 def _prune(player: SplinePlayer, keys: np.ndarray, forced: np.ndarray, max_span: int,
-           window: int = WINDOW) -> np.ndarray:
-    """Drop keys while the spline stays within the bound near them (rounds of independent removals)."""
+           window: int = WINDOW, known: dict | None = None) -> np.ndarray:
+    """Drop keys while the spline stays within the bound near them (rounds of independent removals).
+
+    ``known`` holds the removal errors already measured, by candidate and neighbourhood (the keys whose
+    slopes its trial solves): a round measures only the candidates whose neighbourhood a removal or
+    a refinement changed. (Slopes beyond it move by less than ``(2 − √3)^EXTRA`` of such a change.)
+    """
+    known = {} if known is None else known
+    width = 2 * (window + EXTRA) + 1
     while True:
         free = np.flatnonzero(~np.isin(keys, forced))
         if free.size == 0:
@@ -274,7 +281,12 @@ def _prune(player: SplinePlayer, keys: np.ndarray, forced: np.ndarray, max_span:
         free = free[gap <= max_span]
         if free.size == 0:
             return keys
-        err = player.removal_errors(keys, free, window)
+        lo = np.clip(free - (window + EXTRA), 0, max(keys.size - width, 0))
+        hoods = [(int(keys[c]), keys[a:a + width].tobytes()) for c, a in zip(free, lo)]
+        new = np.array([h not in known for h in hoods], dtype=bool)
+        if new.any():
+            known.update(zip((h for h, n in zip(hoods, new) if n), player.removal_errors(keys, free[new], window)))
+        err = np.array([known[h] for h in hoods])
         taken = np.zeros(keys.size, dtype=bool)
         drop = []
         for n in np.argsort(err, kind="stable"):
@@ -304,9 +316,10 @@ def spline_key_frames(motion: Motion, tolerance: float, forced: np.ndarray, max_
     if F <= 2:
         return np.arange(F)
     player = SplinePlayer(motion, points, tolerance)
+    known: dict = {}
     for _ in range(_ROUNDS):
         keys, err = _refine(player, keys)
-        keys = _prune(player, keys, forced, max_span)
+        keys = _prune(player, keys, forced, max_span, known=known)
         err = player.frame_errors(keys)
         if err.max() <= 1.0:
             return keys

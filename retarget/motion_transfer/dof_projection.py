@@ -20,7 +20,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from mocap.rotations import matrix_from_axes_angles, rotation_vector_from_matrix, tait_bryan_angles, wrap_angle
+from mocap.rotations import (
+    matrix_and_moving_axes,
+    matrix_from_axes_angles,
+    rotation_vector_from_matrix,
+    tait_bryan_angles,
+    wrap_angle,
+)
 
 __all__ = ["project_rotations", "rotation_from_dofs", "unwrap_within_limits"]
 
@@ -216,8 +222,7 @@ def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarra
 
 def _with_jacobian(axes: np.ndarray, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """``R(q) (F, 3, 3)`` and its orientation Jacobian, the moving axes ``(F, 3, D)``."""
-    R, J = matrix_from_axes_angles(axes, q, moving_axes=True)
-    return R, J
+    return matrix_and_moving_axes(axes, q)
 
 
 def _bounded_step(q: np.ndarray, J: np.ndarray, err: np.ndarray, lower: np.ndarray,
@@ -249,10 +254,17 @@ def unwrap_within_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) ->
     q : (F, D) radians; returns a copy.
     """
     q = np.array(q, float)
-    for f in range(1, q.shape[0]):
-        d = q[f] - q[f - 1]
-        k = np.round(d / _TWO_PI)
-        cand = q[f] - k * _TWO_PI
-        ok = (k != 0) & (cand >= lower) & (cand <= upper)
-        q[f] = np.where(ok, cand, q[f])
+    lower = np.broadcast_to(np.asarray(lower, float), q.shape[1:])
+    upper = np.broadcast_to(np.asarray(upper, float), q.shape[1:])
+    # a column without a jump of more than π between its raw frames keeps every value (each frame is
+    # compared with the one before, which is then unchanged too); the others are walked in order
+    jumps: np.ndarray | list = np.flatnonzero(np.any(np.round(np.diff(q, axis=0) / _TWO_PI) != 0, axis=0)) if q.shape[0] > 1 else []
+    for d in jumps:
+        col, lo, hi = q[:, d].tolist(), float(lower[d]), float(upper[d])
+        for f in range(1, len(col)):
+            k = round((col[f] - col[f - 1]) / _TWO_PI)
+            cand = col[f] - k * _TWO_PI
+            if k != 0 and lo <= cand <= hi:
+                col[f] = cand
+        q[:, d] = col
     return q

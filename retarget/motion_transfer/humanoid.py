@@ -213,8 +213,9 @@ def transfer(motion: Motion, target: Rig | Skeleton | Motion | str, *,
         ``report`` holds ``foot_skating_mm`` (mean sliding per contact phase) and
         ``foot_skating_naive_mm`` (the same for the plain rotation copy), ``floor_penetration_mm`` (max),
         ``limit_violations``, ``end_effector_error_mm``, ``jitter`` (rad/s²), ``joint_angle_difference_deg``
-        and ``mapping`` (source → target joint names), among others.
+        and ``mapping`` (source → target joint names), among others; ``seconds`` the wall time of the call.
     """
+    t0 = time.perf_counter()
     tgt, tgt_sites, tgt_motion = _target_parts(target)
     src = motion.skeleton
     if source_sites is None:
@@ -229,13 +230,15 @@ def transfer(motion: Motion, target: Rig | Skeleton | Motion | str, *,
         arm = any(s.name == "end_effector" for s in tgt_sites)
         mode = "end_effector" if (arm and not legs) else "humanoid"
     if mode == "end_effector":
-
-        return track_end_effector(motion, tgt, tgt_sites, mapping, options)
-    if not mapping.pairs:
+        result = track_end_effector(motion, tgt, tgt_sites, mapping, options)
+    elif not mapping.pairs:
         raise SpecificationError(
             f"no joints of {src.name!r} correspond to joints of {tgt.name!r}; give a mapping file (--map)")
-    return _transfer_humanoid(motion, mapping, tgt_sites, tuple(source_sites), options, source_contacts or {},
-                              tgt_motion)
+    else:
+        result = _transfer_humanoid(motion, mapping, tgt_sites, tuple(source_sites), options, source_contacts or {},
+                                    tgt_motion)
+    result.report["seconds"] = time.perf_counter() - t0
+    return result
 
 
 def _pelvis(skeleton: Skeleton, labels: dict) -> int:
