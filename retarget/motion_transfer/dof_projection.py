@@ -258,7 +258,8 @@ def unwrap_within_limits(q: np.ndarray, lower: np.ndarray, upper: np.ndarray) ->
     upper = np.broadcast_to(np.asarray(upper, float), q.shape[1:])
     # a column without a jump of more than π between its raw frames keeps every value (each frame is
     # compared with the one before, which is then unchanged too); the others are walked in order
-    jumps: np.ndarray | list = np.flatnonzero(np.any(np.round(np.diff(q, axis=0) / _TWO_PI) != 0, axis=0)) if q.shape[0] > 1 else []
+    steps = np.round(np.diff(q, axis=0) / _TWO_PI)  # (F - 1, D); empty for one frame
+    jumps = np.flatnonzero(np.any(steps != 0, axis=0))
     for d in jumps:
         col, lo, hi = q[:, d].tolist(), float(lower[d]), float(upper[d])
         for f in range(1, len(col)):
