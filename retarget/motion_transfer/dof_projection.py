@@ -61,7 +61,7 @@ def _euler_init(axes: np.ndarray, R: np.ndarray, lower: np.ndarray, upper: np.nd
         return None
     # the project's one decomposition into angles about ordered axes (both branches; at gimbal lock the
     # first angle is 0 and the refinement below takes over)
-    branches = tait_bryan_angles(np.broadcast_to(axes, R.shape[:-2] + (3, 3)), R)
+    branches = tait_bryan_angles(axes, R)  # the axes broadcast over the frames
     a, b = branches[..., 0, :], branches[..., 1, :]
     a, b = _shift_into(a, lower, upper), _shift_into(b, lower, upper)
     va, vb = _violation(a, lower, upper), _violation(b, lower, upper)
@@ -195,7 +195,7 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
 
 def _cost(axes: np.ndarray, q: np.ndarray, R_des: np.ndarray) -> np.ndarray:
     R = rotation_from_dofs(axes, q)
-    return np.linalg.norm(rotation_vector_from_matrix(np.einsum("fab,fcb->fac", R, R_des)), axis=1)
+    return np.linalg.norm(rotation_vector_from_matrix(R @ np.swapaxes(R_des, -1, -2)), axis=1)
 
 
 def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
@@ -206,7 +206,7 @@ def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarra
     todo = np.arange(q.shape[0])
     for _ in range(iterations):
         R_cur, J = _with_jacobian(axes, q[todo])
-        err = rotation_vector_from_matrix(np.einsum("fab,fcb->fac", R_cur, R_des[todo]))  # log(R Rdᵀ)
+        err = rotation_vector_from_matrix(R_cur @ np.swapaxes(R_des[todo], -1, -2))  # log(R Rdᵀ)
         moving = np.abs(err).max(axis=1) >= 1e-13
         if not moving.any():
             break
