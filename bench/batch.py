@@ -9,9 +9,13 @@ from __future__ import annotations
 import argparse
 import json
 import shutil
+import sys
 import tempfile
 import time
 from pathlib import Path
+
+# the checkout's packages first: this directory's render.py would otherwise shadow the render package
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mocap.io import save
 from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
@@ -41,8 +45,10 @@ def main() -> None:
             t0 = time.perf_counter()
             s = run_batch(jobs, out, **kw)
             dt = time.perf_counter() - t0
-            assert s.exit_code == 0, [c.error for c in s.failed]
-            print(f"{label:<14} {dt:7.2f} s  {args.clips / dt:5.2f} clips/s")
+            # every clip must complete; "suspect" clips (figures over their thresholds: these synthetic
+            # subjects are fitted on the uncalibrated rig) completed all their stages
+            assert not s.failed, [c.error for c in s.failed]
+            print(f"{label:<14} {dt:7.2f} s  {args.clips / dt:5.2f} clips/s  ({len(s.suspect)} suspect)")
             return dt
 
         one = timed("pool-1", n_workers=1)
@@ -54,7 +60,7 @@ def main() -> None:
         result = {"clips": args.clips, "seconds_per_clip": args.seconds, "pool1_s": round(one, 2),
                   "pool2_s": round(two, 2), "dask2_s": round(dask, 2), "speedup_2_workers": round(one / two, 3),
                   "dask_vs_pool": round(dask / two, 3)}
-        print(f"2 workers vs 1: {one / two:.2f}x (target >= 1.7); Dask vs pool: {dask / two:.2f} (target <= 1.15)")
+        print(f"2 workers vs 1: {one / two:.2f}x (issue 19: >= 1.85); Dask vs pool: {dask / two:.2f} (issue 19: <= 1.10)")
         print(json.dumps(result))
     finally:
         shutil.rmtree(root, ignore_errors=True)

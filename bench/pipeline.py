@@ -8,7 +8,12 @@ issue 19 (measured before this work, another day, another load) are printed besi
 reference — the side-by-side comparison of the contact IK is ``bench/transfer.py``'s speed section.
 The load average is printed with the figures: the machine is shared.
 
-Usage: python bench/pipeline.py [--size 1280x720] [--skip-render]; the last line is JSON.
+With ``--baseline DIR`` (a checkout of an earlier revision, e.g. ``git worktree add /tmp/base REV``)
+every stage also runs with that revision's code on the same input files, right after this
+checkout's, so that the two are compared side by side in one run; "inside" figures (the command's
+own time, from its report) are printed where the report gives them.
+
+Usage: python bench/pipeline.py [--size 1280x720] [--skip-render] [--baseline DIR]; the last line is JSON.
 """
 
 from __future__ import annotations
@@ -29,9 +34,9 @@ ISSUE_19 = {"calibrate": (15.3, None), "fit": (1.4, 6928), "transfer": (5.6, 170
             "render": (6.6, 37), "info": (1.1, None)}
 
 
-def run(args: list[str], cwd: Path) -> float:
-    """Wall seconds of ``retarget ARGS`` in ``cwd`` (this checkout's code)."""
-    env = dict(os.environ, PYTHONPATH=str(ROOT))
+def run(args: list[str], cwd: Path, code: Path = ROOT) -> float:
+    """Wall seconds of ``retarget ARGS`` in ``cwd`` with the code of the checkout ``code``."""
+    env = dict(os.environ, PYTHONPATH=str(code))
     t0 = time.perf_counter()
     proc = subprocess.run([sys.executable, "-m", "retarget", *args], cwd=cwd, env=env, capture_output=True, text=True,
                           check=False)
@@ -45,6 +50,7 @@ def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--size", default="1280x720")
     ap.add_argument("--skip-render", action="store_true")
+    ap.add_argument("--baseline", type=Path, help="a checkout of an earlier revision to run beside this one")
     a = ap.parse_args()
     with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
         d = Path(tmp)
@@ -69,6 +75,8 @@ def main() -> None:
         for name, frames, args in stages:
             if name == "render" and a.skip_render:
                 continue
+            if a.baseline:
+                out.setdefault("baseline", {})[name] = _baseline_stage(name, frames, args, d, a.baseline)
             seconds = run(args, d)
             if name == "render":
                 frames = int(8 * 30) + 1  # 8 s at the default 30 fps
@@ -95,6 +103,21 @@ def main() -> None:
         out["loadavg"] = Path("/proc/loadavg").read_text().split()[:3] if Path("/proc/loadavg").exists() else None
         print(f"load average {out['loadavg']}")
         print(json.dumps(out))
+
+
+def _baseline_stage(name: str, frames: int | None, args: list[str], d: Path, code: Path) -> dict:
+    """The stage with the baseline's code on the same inputs, writing ``base_``-prefixed outputs."""
+    renamed = [f"base_{v}" if k in ("-o", "--report") else v for k, v in zip(["", *args[:-1]], args)]
+    seconds = run(renamed, d, code)
+    figures: dict = {"seconds": seconds, "frames_per_second": frames / seconds if frames else None}
+    report = next((v for k, v in zip(["", *renamed[:-1]], renamed) if k == "--report"), None)
+    if report and (d / report).exists():
+        inside = json.loads((d / report).read_text()).get("seconds")
+        if inside:
+            figures["inside_seconds"] = inside
+    inside_text = f", inside {figures['inside_seconds']:.2f} s" if "inside_seconds" in figures else ""
+    print(f"  baseline {name:9s} {seconds:6.2f} s wall{inside_text}")
+    return figures
 
 
 if __name__ == "__main__":
