@@ -11,7 +11,6 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from scipy.optimize import least_squares
 
 from mocap.rotations import matrix_from_axis_angle, tait_bryan_angles
 from mocap.skeleton import Skeleton
@@ -83,7 +82,9 @@ def _rotation_angles(axes: np.ndarray, R: np.ndarray) -> np.ndarray:
     if n == 3 and np.abs(axes @ axes.T - np.eye(3)).max() < 1e-9:
         return tait_bryan_angles(axes, R)[0]  # the branch with the middle angle within ±90°
     # General case (1, 2 or more than 3 axes, or non-orthogonal ones): Gauss–Newton on the rotation
-    # error from a few starting angles of the first axis, keep the best.
+    # error from a few starting angles of the first axis, keep the best. (scipy.optimize is imported
+    # here: it costs over a second of start-up, in every command and batch worker, for a rare case.)
+    from scipy.optimize import least_squares
 
     def err(th: np.ndarray) -> np.ndarray:
         return (_rotation_of(axes, th) - R).ravel()

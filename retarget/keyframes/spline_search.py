@@ -23,7 +23,6 @@ is near-linear in frames at a fixed tolerance.
 from __future__ import annotations
 
 import numpy as np
-from scipy.interpolate import CubicSpline
 
 from mocap.channels import Channels, channel_layout, channels_from_q
 from mocap.motion import Motion
@@ -144,7 +143,7 @@ class SplinePlayer:
         tk = self.times[keys]
         t = self.times[frames]
         if keys.size >= 3:
-            return CubicSpline(tk, v, axis=0, bc_type="clamped")(t)
+            return _hermite_at(tk, v, spline_derivatives(tk, v), t)  # the clamped spline, by its slopes
         u = ((t - tk[0]) / (tk[1] - tk[0]))[:, None]
         return v[0] + (3 * u ** 2 - 2 * u ** 3) * (v[1] - v[0])
 

@@ -30,7 +30,6 @@ from __future__ import annotations
 from typing import NamedTuple
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
 from mocap.kinematics import rest_pose
 from mocap.skeleton import Skeleton
@@ -86,6 +85,10 @@ def positions_from_orientations(skeleton: Skeleton, world_R: np.ndarray) -> np.n
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation ``R (3, 3)`` with ``R @ â = b̂`` (a half turn about a normal if opposite)."""
+    # scipy is imported on use: scipy.spatial costs ~0.5 s of the start-up of every command that
+    # imports the transfer (fit and calibrate do, through the pipeline)
+    from scipy.spatial.transform import Rotation
+
     a = np.asarray(a, float) / np.linalg.norm(a)
     b = np.asarray(b, float) / np.linalg.norm(b)
     axis = np.cross(a, b)
@@ -270,6 +273,8 @@ def interpolate_chain_rotations(G: np.ndarray, chain: ChainJoint) -> np.ndarray:
         return G[:, owners[0]].copy()
     if u >= keys[-1]:
         return G[:, owners[-1]].copy()
+    from scipy.spatial.transform import Rotation  # on use, as in rotation_between
+
     i = int(np.searchsorted(keys, u) - 1)
     w = (u - keys[i]) / max(keys[i + 1] - keys[i], 1e-12)
     Ra = Rotation.from_matrix(G[:, owners[i]])
