@@ -3,7 +3,10 @@
 **Contact points** (:func:`foot_points`) are points on the soles, per side: the ``heel``, the ``ball``
 and the ``toe`` tip. A rig's sites are used where they exist (``heel_sole_l``, ``l_toe_sole``,
 ``Left_toe_tip`` …); otherwise the ankle joint gives the heel and the toe joint (or the ankle's end
-site) the ball, and the toe's end site gives the tip. Every point is then *dropped* onto the sole
+site) the ball, and the toe's end site gives the tip. Where the foot has a toe joint the ball rides
+on the toes, whatever segment a rig's ball site is on: while the heel rises the toes lie flat and the
+foot turns about their joint, so the toes' point under the joint stays where it stands, while the
+foot's point there rolls forward (a hold on it would flatten the toes at push-off). Every point is then *dropped* onto the sole
 plane of a standing pose, so that all of them touch the floor when the foot stands flat. The sole
 plane is the floor (z = 0) when the rest pose stands on it — its lowest foot joint a little above
 z = 0, as in the built-in rigs — and otherwise the height of the lowest foot joint (a BVH skeleton
@@ -192,7 +195,7 @@ def foot_points(skeleton: Skeleton, labels: dict, sites: Sequence = (), *,
         if toe is not None:
             leaves = [k for k in skeleton.subtree(toe) if k != toe and not skeleton.children(k)]
             tip = max(leaves, key=lambda k: np.linalg.norm(pos[k] - pos[toe])) if leaves else None
-        derived = {"heel": (ankle, ankle), "ball": (toe, ankle), "toe": (tip, toe)}
+        derived = {"heel": (ankle, ankle), "ball": (toe, toe if toe is not None else ankle), "toe": (tip, toe)}
         for role in ROLES:
             point = found.get((side, role))
             if point is None:
@@ -202,6 +205,13 @@ def foot_points(skeleton: Skeleton, labels: dict, sites: Sequence = (), *,
                 name = f"{skeleton.joint_names[at]}_{role}"
                 point = ContactPoint(name, carrier, tuple(rot[carrier].T @ (pos[at] - pos[carrier])), side, role,
                                      "joints")
+            elif role == "ball" and toe is not None and point.joint not in skeleton.subtree(toe):
+                # the ball rides on the toes: while the heel rises the toes lie flat and the foot turns
+                # about their joint, so a point of the toe segment under it stays on the floor; a point
+                # of the foot segment there rolls forward off it
+                world = pos[point.joint] + rot[point.joint] @ np.asarray(point.offset)
+                point = ContactPoint(point.name, toe, tuple(rot[toe].T @ (world - pos[toe])), side, role,
+                                     point.source)
             if not drop:
                 out.append(ContactPoint(point.name, point.joint, point.offset, side, role, point.source,
                                         point.source == "site"))

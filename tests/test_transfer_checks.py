@@ -43,6 +43,32 @@ def test_identity_rotation_copy_is_exact(walk):
     assert np.abs(r.motion.q - m.q).max() < 1e-6
 
 
+@pytest.mark.slow
+def test_identity_transfer_of_an_ik_fit_keeps_the_toes():
+    """An IK-fitted walk (σ 2 mm) retargeted onto its own skeleton: the holds keep the toes as fitted
+    at push-off. (With the ball held on the foot segment, which rolls forward as the heel rises, they
+    were flattened: 95th percentile 34°, joints moved by 1.2 % of the extent.) The holds still remove
+    the fit's few-mm jitter from the planted feet, which the knee, near straight late in stance, turns
+    into joint moves of a few cm: those bound the figures below."""
+    from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
+    from retarget.ik import MarkerIK
+    from retarget.pipeline.stages import LOWPASS_HZ, smooth_fit
+
+    traj, truth = synthesize(CaptureSpec(motion=MotionSpec("walk", seconds=5.0, rate=120.0),
+                                         artifacts=ArtifactSpec(noise_mm=2.0)), rng=1)
+    m = smooth_fit(MarkerIK(truth.subject().markers).solve(traj).motion, LOWPASS_HZ)
+    r = transfer(m, m.skeleton)
+    sk = m.skeleton
+    toes = [sk.dof_index(n) for n in ("toe_l_flex", "toe_r_flex")]
+    toe_change = np.degrees(np.abs(r.motion.q[:, toes] - m.q[:, toes]))
+    P0, P1 = m.joint_positions(), r.motion.joint_positions()
+    extent = np.ptp(P0.reshape(-1, 3), axis=0).max()
+    moved = np.linalg.norm(P1 - P0, axis=-1).max() / extent
+    print(f"toes p95 {np.percentile(toe_change, 95):.2f} deg, max {toe_change.max():.2f}; joints max {moved:.2e} of the extent")
+    assert np.percentile(toe_change, 95) < 5.0 and toe_change.max() < 12.0
+    assert moved < 8e-3 and r.report["foot_skating_mm"] < 1.0 and r.report["limit_violations"] == 0
+
+
 def test_identity_with_contacts_is_exact(walk):
     """Feet the source plants exactly stay where they are: the contact IK has nothing to do."""
     m, truth = walk
@@ -222,7 +248,11 @@ def test_contact_detection_finds_the_synthetic_truth(walk):
     pts = list(_points(m.skeleton))
     x = attached_point_positions(forward_kinematics(m.skeleton, m.q), [p.joint for p in pts], [p.offset for p in pts])
     det = detect_contacts(x, m.rate)
-    tru = np.stack([truth[p.name] for p in pts], axis=1)
+    # the ball point rides on the toes (retarget.contacts.foot_points): the synthetic gait keeps the
+    # toes flat exactly while their tip is planted, so its truth is the tip's (the gait's own ball site,
+    # on the foot segment, leaves the floor with the heel)
+    assert all(m.skeleton.joint_names[p.joint].startswith("toe") for p in pts if p.role == "ball")
+    tru = np.stack([truth[f"toe_tip_{p.side}" if p.role == "ball" else p.name] for p in pts], axis=1)
     recall = (det & tru).sum() / tru.sum()
     precision = (det & tru).sum() / det.sum()
     # the truth counts a site only while it is exactly on the floor and still; the height and speed
@@ -298,10 +328,12 @@ def test_point_ik_weights_per_axis():
     weighted less the points slide less and the heights give way; (P,) weights are (P, 3) ones."""
     from retarget.ik.point_ik import PointIK, correction_weights
 
-    sk = load_rig("human").skeleton
-    pts = [p for p in _points(sk) if p.side == "l" and p.role in ("heel", "ball")]
-    ik = PointIK(sk, [p.joint for p in pts], [p.offset for p in pts], w_ref=correction_weights(sk, 0.85),
-                 w_smooth=0.0)
+    rig = load_rig("human")
+    sk = rig.skeleton
+    # two points of one rigid segment (the foot's heel and ball sites): raising one makes both move
+    sites = [s for s in rig.sites if s.name in ("heel_sole_l", "ball_sole_l")]
+    ik = PointIK(sk, [sk.joint_index(s.joint) for s in sites], [s.offset for s in sites],
+                 w_ref=correction_weights(sk, 0.85), w_smooth=0.0)
     q0 = np.zeros(sk.n_dofs)
     targets = ik.positions(q0)
     targets[0, 2] += 0.03
