@@ -56,7 +56,7 @@ __all__ = [
 
 class ContactPlan(NamedTuple):
     """points: the target's contact points (P); contacts, heights (m), firmness: ``(F, P)``;
-    contact_height: ``(P,)`` m; flat: ``(P, 3)`` the points in a standing pose, or None;
+    contact_height: ``(P,)`` m;
     source_points and source_contacts ``(F, P_s)``: what was detected on the source."""
 
     points: tuple
@@ -64,7 +64,6 @@ class ContactPlan(NamedTuple):
     heights: np.ndarray
     firmness: np.ndarray
     contact_height: np.ndarray
-    flat: np.ndarray | None
     source_points: tuple
     source_contacts: np.ndarray
 
@@ -102,14 +101,6 @@ def _sole_pose(skeleton: Skeleton, labels: dict, reference: np.ndarray | None, f
         if is_standing(skeleton, labels, p):
             return {"pose": (p, reference), "on_floor": False}
     return {"drop": False}
-
-
-def _flat_positions(skeleton: Skeleton, points: tuple, sole_kw: dict) -> np.ndarray | None:
-    """World positions ``(P, 3)`` of the contact points in the standing pose they were placed in."""
-    if sole_kw.get("drop", True) is False or not points:
-        return None
-    pos, rot = sole_kw.get("pose") or rest_pose(skeleton)
-    return np.array([pos[p.joint] + rot[p.joint] @ np.asarray(p.offset) for p in points])
 
 
 def plan_contacts(mapping: JointMapping, align: RestAlignment, fk_s: np.ndarray, rate: float, *,
@@ -166,8 +157,8 @@ def plan_contacts(mapping: JointMapping, align: RestAlignment, fk_s: np.ndarray,
         for i, k in enumerate(counterpart):
             if k >= 0 and not tgt_points[i].on_sole and src_contacts[:, k].any():
                 contact_height[i] = scale * max(float(np.median(zs[src_contacts[:, k], k])) - floor_s, 0.0)
-    return ContactPlan(tgt_points, contacts, contact_height[None] + lift, firmness, contact_height,
-                       _flat_positions(tgt, tgt_points, sole_kw), src_points, src_contacts)
+    return ContactPlan(tgt_points, contacts, contact_height[None] + lift, firmness, contact_height, src_points,
+                       src_contacts)
 
 
 def vertical_offset(plan: ContactPlan, world_T: np.ndarray) -> float:
@@ -187,18 +178,19 @@ def _smoothstep(t: np.ndarray) -> np.ndarray:
 
 def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[ContactPoint], blend: int,
                     weight: float, heights: np.ndarray | None = None,
-                    firmness: np.ndarray | None = None,
-                    flat: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+                    firmness: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """IK targets ``(F, P, 3)`` and weights ``(F, P)`` that hold each contact phase at one spot.
 
     ``x (F, P, 3)`` are the points' paths in the plain rotation copy. A point's anchor is its mean
     (x, y) over the phase, weighted by ``firmness (F, P)`` (how still the source point is, in [0, 1];
     the weights are multiplied by it too, so that where a rigid foot cannot keep two points still —
     the source foot rolling over one — the planted one wins). But when another point of the same foot
-    is already held as it lands, the new point is put at the offset to that point that the foot has
-    at the stillest frame the two share (its heading), at the distance a rigid foot keeps between
-    the two at their target heights (from ``flat (P, 3)``, the points in a standing pose; the
-    current distance without it), so that a foot rolling from heel to ball stays rigid.
+    is already held as it lands, the new point is moved, in the direction of its own anchor from that
+    point's, to the distance the foot keeps between the two at their target heights (from their
+    paths over the frames they share, the stiller frames counting more), so that a foot rolling from
+    heel to ball stays rigid. (Both places come from the points' own phases: a source that holds its
+    foot still gets it back, noise and all, instead of a shape taken from one frame or a standing
+    pose, which a stiff hold on a near-straight leg turned into joint moves of centimetres.)
     The target height is ``heights (F, P)`` (0 for a point on the sole, a joint centre's contact
     height otherwise, plus any rise of the source point within the phase). Within ``blend`` frames
     before a phase the correction needed at landing is ramped in; after one, the IK lets its
@@ -215,19 +207,19 @@ def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[Contac
     for a, _, b, p in phases:
         partner = next((h for h in held if h[2] != p and points[h[2]].side == points[p].side
                         and h[0] <= a < h[1]), None)
+        w = firm[a:b, p] + 1e-9
+        A = (w[:, None] * x[a:b, p, :2]).sum(axis=0) / w.sum()
         if partner is not None:
-            # keep the partner's heading at the overlap's stillest frame, and the distance a rigid foot
-            # has between the two points at their target heights
+            # at the distance the foot keeps between the two points at their target heights (over the
+            # frames they share, the stiller ones counting more), in the direction of the point's own
+            # place from the partner's
             k, end = partner[2], min(b, partner[1])
-            f = a + int(np.argmax(firm[a:end, p] * firm[a:end, k]))
-            d = x[f, p, :2] - x[f, k, :2]
-            if flat is not None and np.linalg.norm(d) > 1e-9:
-                L2 = float(np.sum((flat[p] - flat[k]) ** 2)) - (z[f, p] - z[f, k]) ** 2
-                d = d / np.linalg.norm(d) * np.sqrt(max(L2, 0.0))
-            A = partner[3] + d
-        else:
-            w = firm[a:b, p] + 1e-9
-            A = (w[:, None] * x[a:b, p, :2]).sum(axis=0) / w.sum()
+            v = firm[a:end, p] * firm[a:end, k] + 1e-9
+            L3 = float(np.sum(v * np.linalg.norm(x[a:end, p] - x[a:end, k], axis=1)) / v.sum())
+            dz = float(np.sum(v * (z[a:end, p] - z[a:end, k])) / v.sum())
+            d = A - partner[3]
+            if np.linalg.norm(d) > 1e-9:
+                A = partner[3] + d / np.linalg.norm(d) * np.sqrt(max(L3 * L3 - dz * dz, 0.0))
         held.append((a, b, p, A))
         targets[a:b, p, :2] = A
         targets[a:b, p, 2] = z[a:b, p]

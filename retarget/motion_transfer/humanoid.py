@@ -339,7 +339,7 @@ def _hold(tgt: Skeleton, naive: np.ndarray, fk_naive: np.ndarray, plan: ContactP
     if Pf:
         targets[:, :Pf], w = contact_targets(
             x[:, :Pf], plan.contacts, plan.points, round(options.blend_time * rate), options.contact_weight,
-            plan.heights, plan.firmness, plan.flat)
+            plan.heights, plan.firmness)
         weights[:, :Pf] = w[..., None] * np.array([1.0, 1.0, options.height_weight])
     if hand_targets is not None:
         targets[:, Pf:] = hand_targets
