@@ -38,28 +38,45 @@ def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 def matrix_from_quaternion(quat: np.ndarray) -> np.ndarray:
     """Rotation matrices ``(…, 3, 3)`` of quaternions ``(…, 4)`` (normalised first; nonzero)."""
-    from scipy.spatial.transform import (
-        Rotation,  # on use: start-up time (see mocap.rotations)
-    )
-
-    quat = np.asarray(quat, dtype=float)
-    flat = quat.reshape(-1, 4)
-    if flat.shape[0] == 0:
-        return np.zeros(quat.shape[:-1] + (3, 3))
-    return Rotation.from_quat(flat).as_matrix().reshape(quat.shape[:-1] + (3, 3))
+    q = np.asarray(quat, dtype=float)
+    q = q / np.linalg.norm(q, axis=-1, keepdims=True)
+    x, y, z, w = np.moveaxis(q, -1, 0)
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], -1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], -1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], -1)], -2)
 
 
 def quaternion_from_matrix(matrix: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(…, 4)`` of rotation matrices ``(…, 3, 3)`` (the sign scipy chooses: w ≥ 0)."""
-    from scipy.spatial.transform import (
-        Rotation,  # on use: start-up time (see mocap.rotations)
-    )
+    """Unit quaternions ``(…, 4)`` of rotation matrices ``(…, 3, 3)``, with ``w ≥ 0`` (scipy's sign).
 
+    Shepperd's method: from whichever of ``w, x, y, z`` is largest (the trace and the diagonal tell),
+    so that no division is by a small number. (Written out rather than through scipy, whose
+    ``spatial`` package costs ~0.5 s of import to the first key search of a process.)
+    """
     m = np.asarray(matrix, dtype=float)
     flat = m.reshape(-1, 3, 3)
-    if flat.shape[0] == 0:
-        return np.zeros(m.shape[:-2] + (4,))
-    return Rotation.from_matrix(flat).as_quat().reshape(m.shape[:-2] + (4,))
+    d = np.stack([flat[:, 0, 0] + flat[:, 1, 1] + flat[:, 2, 2], flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2]], 1)
+    k = np.argmax(d, axis=1)
+    m00, m11, m22 = flat[:, 0, 0], flat[:, 1, 1], flat[:, 2, 2]
+    a = flat[:, 2, 1] - flat[:, 1, 2]  # 4 w x
+    b = flat[:, 0, 2] - flat[:, 2, 0]  # 4 w y
+    c = flat[:, 1, 0] - flat[:, 0, 1]  # 4 w z
+    xy, xz, yz = flat[:, 0, 1] + flat[:, 1, 0], flat[:, 0, 2] + flat[:, 2, 0], flat[:, 1, 2] + flat[:, 2, 1]
+    q = np.empty((flat.shape[0], 4))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cases = (
+            (np.stack([a, b, c, 1 + m00 + m11 + m22], 1)),  # from w: 4w·(x, y, z), 4w²
+            (np.stack([1 + m00 - m11 - m22, xy, xz, a], 1)),  # from x
+            (np.stack([xy, 1 - m00 + m11 - m22, yz, b], 1)),  # from y
+            (np.stack([xz, yz, 1 - m00 - m11 + m22, c], 1)),  # from z
+        )
+        for i, v in enumerate(cases):
+            sel = k == i
+            q[sel] = v[sel]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q *= np.where(q[:, 3:] < 0, -1.0, 1.0)
+    return q.reshape(m.shape[:-2] + (4,))
 
 
 def slerp(q0: np.ndarray, q1: np.ndarray, u: np.ndarray) -> np.ndarray:

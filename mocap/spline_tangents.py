@@ -33,7 +33,7 @@ import numpy as np
 from mocap.channels import Channels, Tangents, channel_layout, channels_from_q
 from mocap.keyframes import Keyframes
 
-__all__ = ["hemisphere_signs", "secant_tangents", "spline_derivatives", "spline_tangents"]
+__all__ = ["clamped_slopes", "hemisphere_signs", "secant_tangents", "spline_derivatives", "spline_tangents"]
 
 
 def hemisphere_signs(quats: np.ndarray) -> np.ndarray:
@@ -56,16 +56,55 @@ def spline_derivatives(t: np.ndarray, values: np.ndarray) -> np.ndarray:
     """Slopes at the keys of the C² cubic spline with zero end slopes through ``values (K, …)`` at ``t (K,)`` s.
 
     Per second, same shape as ``values``; zeros for fewer than three keys (two keys: one cubic with
-    flat ends, Blender's handles for a two-key curve).
+    flat ends, Blender's handles for a two-key curve). :func:`clamped_slopes` solves it (the slopes
+    of ``scipy.interpolate.CubicSpline(bc_type="clamped")``, whose import would cost ~0.5 s).
     """
     t = np.asarray(t, dtype=float)
     values = np.asarray(values, dtype=float)
     if t.size < 3:
         return np.zeros_like(values)
-    # imported here: scipy.interpolate costs ~0.3 s, and every file read imports this module (mocap.io)
-    from scipy.interpolate import CubicSpline
+    flat = values.reshape(t.size, -1)
+    return clamped_slopes(t[None], flat[None])[0].reshape(values.shape)
 
-    return CubicSpline(t, values, axis=0, bc_type="clamped")(t, 1)
+
+def clamped_slopes(t: np.ndarray, y: np.ndarray, start: np.ndarray | None = None,
+                   end: np.ndarray | None = None) -> np.ndarray:
+    """Slopes ``(N, K, C)`` at the knots of the C² cubic splines with given end slopes, batched.
+
+    ``t (N, K)`` increasing knot times (s), ``y (N, K, C)`` values; ``K ≥ 3``; ``start``, ``end``
+    ``(N, C)`` the slopes at the first and last knots (default zero: the clamped spline). Continuity of
+    the second derivative at each interior knot gives
+    ``hᵢ mᵢ₋₁ + 2(hᵢ₋₁ + hᵢ) mᵢ + hᵢ₋₁ mᵢ₊₁ = 3(hᵢ δᵢ₋₁ + hᵢ₋₁ δᵢ)`` (``h`` the intervals to the left,
+    ``δ`` the secants), a tridiagonal system solved for all N splines at once by elimination
+    (diagonally dominant: no pivoting). With zero ends, the same slopes as
+    ``scipy.interpolate.CubicSpline(bc_type="clamped")``.
+    """
+    h = np.diff(t, axis=1)  # (N, K-1)
+    delta = np.diff(y, axis=1) / h[..., None]  # (N, K-1, C)
+    sub = h[:, 1:]  # coefficient of m_{i-1}, i = 1 … K-2
+    sup = h[:, :-1]  # of m_{i+1}
+    diag = 2.0 * (h[:, :-1] + h[:, 1:])
+    rhs = 3.0 * (h[:, 1:, None] * delta[:, :-1] + h[:, :-1, None] * delta[:, 1:])
+    m = np.zeros_like(y)
+    if start is not None:  # known end slopes move to the right-hand side of the first and last rows
+        m[:, 0] = start
+        rhs[:, 0] -= sub[:, 0, None] * start
+    if end is not None:
+        m[:, -1] = end
+        rhs[:, -1] -= sup[:, -1, None] * end
+    n = diag.shape[1]
+    c = np.empty_like(diag)
+    d = np.empty_like(rhs)
+    c[:, 0] = sup[:, 0] / diag[:, 0]
+    d[:, 0] = rhs[:, 0] / diag[:, 0, None]
+    for k in range(1, n):
+        den = diag[:, k] - sub[:, k] * c[:, k - 1]
+        c[:, k] = sup[:, k] / den
+        d[:, k] = (rhs[:, k] - sub[:, k, None] * d[:, k - 1]) / den[:, None]
+    m[:, n] = d[:, n - 1]
+    for k in range(n - 2, -1, -1):
+        m[:, k + 1] = d[:, k] - c[:, k, None] * m[:, k + 2]
+    return m
 
 
 def _groups(keys: Keyframes, lay) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:

@@ -15,10 +15,11 @@ from mocap import SpecificationError
 from mocap.channels import Channels, channel_layout, channels_from_q, q_from_channels
 from mocap.io.gltf_curves import NLERP_CHECKED
 from mocap.kinematics import attached_point_positions, forward_kinematics
+from mocap.spline_tangents import clamped_slopes
 from retarget.contacts import contact_key_frames
 from retarget.keyframes import extract_keyframes, measurement_points
 from retarget.keyframes.channel_kinematics import channel_joint_positions
-from retarget.keyframes.spline_search import SplinePlayer, clamped_slopes
+from retarget.keyframes.spline_search import SplinePlayer
 
 TOL = 0.010
 SLACK = 1e-9

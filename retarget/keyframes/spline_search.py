@@ -26,10 +26,10 @@ import numpy as np
 
 from mocap.channels import Channels, channel_layout, channels_from_q
 from mocap.motion import Motion
-from mocap.spline_tangents import hemisphere_signs, spline_derivatives
+from mocap.spline_tangents import clamped_slopes, hemisphere_signs
 from retarget.keyframes.channel_kinematics import ChannelKinematics
 
-__all__ = ["SplinePlayer", "spline_key_frames"]
+__all__ = ["SplinePlayer", "clamped_slopes", "spline_key_frames"]
 
 #: Keys on each side of a removed key whose frames are re-measured when it is tried.
 WINDOW = 3
@@ -38,46 +38,6 @@ WINDOW = 3
 EXTRA = 4
 #: Refine–prune rounds before the search only refines.
 _ROUNDS = 3
-
-
-def clamped_slopes(t: np.ndarray, y: np.ndarray, start: np.ndarray | None = None,
-                   end: np.ndarray | None = None) -> np.ndarray:
-    """Slopes ``(N, K, C)`` at the knots of the C² cubic splines with given end slopes, batched.
-
-    ``t (N, K)`` increasing knot times (s), ``y (N, K, C)`` values; ``K ≥ 3``; ``start``, ``end``
-    ``(N, C)`` the slopes at the first and last knots (default zero: the clamped spline). Continuity of
-    the second derivative at each interior knot gives
-    ``hᵢ mᵢ₋₁ + 2(hᵢ₋₁ + hᵢ) mᵢ + hᵢ₋₁ mᵢ₊₁ = 3(hᵢ δᵢ₋₁ + hᵢ₋₁ δᵢ)`` (``h`` the intervals to the left,
-    ``δ`` the secants), a tridiagonal system solved for all N splines at once by elimination
-    (diagonally dominant: no pivoting). With zero ends, the same slopes as
-    ``scipy.interpolate.CubicSpline(bc_type="clamped")``.
-    """
-    h = np.diff(t, axis=1)  # (N, K-1)
-    delta = np.diff(y, axis=1) / h[..., None]  # (N, K-1, C)
-    sub = h[:, 1:]  # coefficient of m_{i-1}, i = 1 … K-2
-    sup = h[:, :-1]  # of m_{i+1}
-    diag = 2.0 * (h[:, :-1] + h[:, 1:])
-    rhs = 3.0 * (h[:, 1:, None] * delta[:, :-1] + h[:, :-1, None] * delta[:, 1:])
-    m = np.zeros_like(y)
-    if start is not None:  # known end slopes move to the right-hand side of the first and last rows
-        m[:, 0] = start
-        rhs[:, 0] -= sub[:, 0, None] * start
-    if end is not None:
-        m[:, -1] = end
-        rhs[:, -1] -= sup[:, -1, None] * end
-    n = diag.shape[1]
-    c = np.empty_like(diag)
-    d = np.empty_like(rhs)
-    c[:, 0] = sup[:, 0] / diag[:, 0]
-    d[:, 0] = rhs[:, 0] / diag[:, 0, None]
-    for k in range(1, n):
-        den = diag[:, k] - sub[:, k] * c[:, k - 1]
-        c[:, k] = sup[:, k] / den
-        d[:, k] = (rhs[:, k] - sub[:, k, None] * d[:, k - 1]) / den[:, None]
-    m[:, n] = d[:, n - 1]
-    for k in range(n - 2, -1, -1):
-        m[:, k + 1] = d[:, k] - c[:, k, None] * m[:, k + 2]
-    return m
 
 
 def _hermite_at(t: np.ndarray, y: np.ndarray, m: np.ndarray, tq: np.ndarray) -> np.ndarray:
@@ -143,7 +103,9 @@ class SplinePlayer:
         tk = self.times[keys]
         t = self.times[frames]
         if keys.size >= 3:
-            return _hermite_at(tk, v, spline_derivatives(tk, v), t)  # the clamped spline, by its slopes
+            # the clamped spline, by its slopes (our own solve: scipy.interpolate would add ~0.5 s of
+            # import to the first search of a process)
+            return _hermite_at(tk, v, clamped_slopes(tk[None], v[None])[0], t)
         u = ((t - tk[0]) / (tk[1] - tk[0]))[:, None]
         return v[0] + (3 * u ** 2 - 2 * u ** 3) * (v[1] - v[0])
 
@@ -212,7 +174,7 @@ class SplinePlayer:
             return self.removal_errors_exact(keys, cand, window)
         tk = self.times[keys]
         values = self._values(keys)  # (K, C), the readers' signs with every key
-        slopes = spline_derivatives(tk, values)  # one long system: scipy's banded solver
+        slopes = clamped_slopes(tk[None], values[None])[0]
         # without key c, the keys after it flip (per rotation) by how the sign chain over c changes
         flip = np.sign(skip[cand - 1] * near[cand - 1] * near[cand])  # (n, R)
         flip = np.concatenate([np.repeat(flip, 4, axis=1), np.ones((cand.size, values.shape[1] - 4 * self.n_rot))],
