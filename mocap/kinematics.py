@@ -17,7 +17,7 @@ from typing import NamedTuple
 import numpy as np
 import numpy.typing as npt
 
-from mocap.rotations import matrix_from_axis_angle, times_axis_rotation
+from mocap.rotations import apply_component_first, matrix_from_axis_angle, times_axis_rotation
 from mocap.skeleton import Skeleton
 
 __all__ = [
@@ -61,12 +61,6 @@ def _as_frames(skeleton: Skeleton, q: np.ndarray) -> tuple[np.ndarray, bool]:
 # last), and products with a joint's constant matrices are BLAS products ``(3, 3) @ (3, F)``. With the
 # frames first, numpy's stacked 3×3 products and broadcasts loop over threes and cost ~10× more.
 
-def _apply(R: np.ndarray, v: np.ndarray) -> np.ndarray:
-    """``R v`` for rotations ``R (3, 3, F)`` and a vector ``v (3,)`` or vectors ``(3, F)``: ``(3, F)``."""
-    v = v[:, None] if v.ndim == 1 else v
-    return R[:, 0] * v[0] + R[:, 1] * v[1] + R[:, 2] * v[2]
-
-
 def _times(R: np.ndarray, B: np.ndarray) -> np.ndarray:
     """``R B`` for rotations ``R (3, 3, F)`` and a constant ``B (3, 3)``: ``(3, 3, F)``."""
     return np.einsum("abf,bc->acf", R, B)
@@ -101,15 +95,15 @@ def forward_kinematics_full(skeleton: Skeleton, q: np.ndarray) -> FKResult:
             origin = np.broadcast_to(np.reshape(t_local, (3, -1)), (3, F)).copy()
             R = np.broadcast_to(skeleton.rest_rotations[j][:, :, None], (3, 3, F)).copy()
         else:
-            origin = _apply(world_R[p], np.asarray(t_local, float)) + world_t[p]
+            origin = apply_component_first(world_R[p], np.asarray(t_local, float)) + world_t[p]
             R = _times(world_R[p], skeleton.rest_rotations[j])
         for i in dofs:
             pivot_w[i] = origin
             if rot[i]:
-                axis_w[i] = _apply(R, skeleton.dof_axis[i])
+                axis_w[i] = apply_component_first(R, skeleton.dof_axis[i])
                 R = times_axis_rotation(R, skeleton.dof_axis[i], cos[i], sin[i])
             else:
-                axis_w[i] = skeleton.dof_axis[i][:, None] if p < 0 else _apply(world_R[p], skeleton.dof_axis[i])
+                axis_w[i] = skeleton.dof_axis[i][:, None] if p < 0 else apply_component_first(world_R[p], skeleton.dof_axis[i])
         world_R[j] = R
         world_t[j] = origin
         d0 += len(dofs)

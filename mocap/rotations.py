@@ -11,6 +11,7 @@ import numpy.typing as npt
 
 __all__ = [
     "AXIS_VECTORS",
+    "apply_component_first",
     "euler_from_matrix",
     "matrix_and_moving_axes",
     "matrix_from_axes_angles",
@@ -163,9 +164,16 @@ def matrix_and_moving_axes(axes: npt.ArrayLike, angles: npt.ArrayLike, *,
     cos, sin = np.cos(theta), np.sin(theta)
     for k in range(K):
         if moving:
-            moved[:, k] = R[:, 0] * axes[k, 0] + R[:, 1] * axes[k, 1] + R[:, 2] * axes[k, 2]
+            moved[:, k] = apply_component_first(R, axes[k])
         R = times_axis_rotation(R, axes[k], cos[k], sin[k])
     return R.transpose(2, 0, 1).reshape(lead + (3, 3)), moved.transpose(2, 0, 1).reshape(lead + (3, moved.shape[1]))
+
+
+def apply_component_first(R: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """``R v`` for rotations stored component first, ``R (3, 3, N)``, and a vector ``v (3,)`` or
+    vectors ``(3, N)``: ``(3, N)`` (see :func:`times_axis_rotation` for the layout)."""
+    v = v[:, None] if v.ndim == 1 else v
+    return R[:, 0] * v[0] + R[:, 1] * v[1] + R[:, 2] * v[2]
 
 
 def times_axis_rotation(R: np.ndarray, axis: np.ndarray, cos: np.ndarray, sin: np.ndarray) -> np.ndarray:
@@ -186,7 +194,7 @@ def times_axis_rotation(R: np.ndarray, axis: np.ndarray, cos: np.ndarray, sin: n
         out[:, i] = cos * R[:, i] + sin * R[:, j]
         out[:, j] = cos * R[:, j] - sin * R[:, i]
         return out
-    Ra = R[:, 0] * axis[0] + R[:, 1] * axis[1] + R[:, 2] * axis[2]  # (3, N)
+    Ra = apply_component_first(R, axis)  # (3, N)
     return cos * R + ((1.0 - cos) * Ra)[:, None, :] * axis[None, :, None] + sin * np.einsum("abn,bc->acn", R, skew(axis))
 
 

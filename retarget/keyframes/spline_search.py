@@ -29,7 +29,7 @@ from mocap.motion import Motion
 from mocap.spline_tangents import clamped_slopes, hemisphere_signs
 from retarget.keyframes.channel_kinematics import ChannelKinematics
 
-__all__ = ["SplinePlayer", "clamped_slopes", "spline_key_frames"]
+__all__ = ["SplinePlayer", "spline_key_frames"]
 
 #: Keys on each side of a removed key whose frames are re-measured when it is tried.
 WINDOW = 3
@@ -43,11 +43,7 @@ _ROUNDS = 3
 def _hermite_at(t: np.ndarray, y: np.ndarray, m: np.ndarray, tq: np.ndarray) -> np.ndarray:
     """The cubic Hermite through knots ``t (K,)``, values ``y (K, C)``, slopes ``m (K, C)`` at ``tq (N,)``."""
     i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
-    h = t[i + 1] - t[i]
-    u = ((tq - t[i]) / h)[:, None]
-    u2, u3 = u * u, u * u * u
-    return ((2 * u3 - 3 * u2 + 1) * y[i] + (u3 - 2 * u2 + u) * h[:, None] * m[i]
-            + (3 * u2 - 2 * u3) * y[i + 1] + (u3 - u2) * h[:, None] * m[i + 1])
+    return _hermite_rows(t[i], t[i + 1], y[i], y[i + 1], m[i], m[i + 1], tq)
 
 
 def _hermite_rows(t0: np.ndarray, t1: np.ndarray, y0: np.ndarray, y1: np.ndarray, m0: np.ndarray,
