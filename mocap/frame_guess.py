@@ -38,6 +38,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from mocap.nan_statistics import nanmedian
 from mocap.units import UP_AXES, up_option, zup_from_up
 
 __all__ = ["CANDIDATE_UNITS", "LANDMARK_TOKENS", "FrameGuess", "guess_capture_frame", "guess_skeleton_frame",
@@ -170,7 +171,7 @@ def _landmark_order(p: np.ndarray, classes: list[str | None]) -> tuple[np.ndarra
     if not idx["foot"] or not (idx["head"] or idx["pelvis"]):
         return None
     with _quiet():
-        centre = {c: np.nanmedian(np.nanmean(p[:, v], axis=1), axis=0) for c, v in idx.items() if v}
+        centre = {c: nanmedian(np.nanmean(p[:, v], axis=1), axis=0) for c, v in idx.items() if v}
     upper = centre.get("head", centre.get("pelvis"))
     if upper is None or not np.all(np.isfinite(upper)) or not np.all(np.isfinite(centre["foot"])):
         return None
@@ -191,7 +192,7 @@ def _floor_scores(p: np.ndarray, rate: float | None) -> dict[str, float]:
     if q.shape[0] < 10:
         return dict.fromkeys(UP_AXES, 0.5)
     with _quiet():
-        travel = float(np.nanmax(np.ptp(np.nanmedian(q, axis=1), axis=0)))  # how far the figure moves
+        travel = float(np.nanmax(np.ptp(nanmedian(q, axis=1), axis=0)))  # how far the figure moves
     for u in UP_AXES:
         h = q @ _AXIS_VECTORS[u]  # (F, M), NaN where missing
         with _quiet():
@@ -202,8 +203,8 @@ def _floor_scores(p: np.ndarray, rate: float | None) -> dict[str, float]:
         high = q[rows, high_idx]
         with _quiet():
             spread = float(np.nanstd(h[rows, low_idx]))
-            v_low = float(np.nanmedian(np.linalg.norm(np.diff(low, axis=0), axis=1)))
-            v_high = float(np.nanmedian(np.linalg.norm(np.diff(high, axis=0), axis=1)))
+            v_low = float(nanmedian(np.linalg.norm(np.diff(low, axis=0), axis=1)))
+            v_high = float(nanmedian(np.linalg.norm(np.diff(high, axis=0), axis=1)))
         still = v_high / (v_high + v_low) if (v_high + v_low) > 0 else 0.5
         flat = 1.0 / (1.0 + spread / max(0.05 * travel, 1e-12)) if travel > 0 else 0.5
         out[u] = 0.5 * still + 0.5 * flat
@@ -248,7 +249,7 @@ def _guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), 
             evidence.append(f"{counts['head'] + counts['pelvis']} {upper} markers sit above {counts['foot']} "
                             f"foot markers along {best}")
     with _quiet():
-        extent = np.nanmedian(np.nanmax(p, axis=1) - np.nanmin(p, axis=1), axis=0)  # (3,) per-frame extent
+        extent = nanmedian(np.nanmax(p, axis=1) - np.nanmin(p, axis=1), axis=0)  # (3,) per-frame extent
     if np.all(np.isfinite(extent)) and extent.max() > 0:
         for u in UP_AXES:
             axis = int(np.argmax(np.abs(_AXIS_VECTORS[u])))

@@ -35,6 +35,7 @@ import numpy as np
 
 from mocap.errors import SpecificationError
 from mocap.markers import Trajectories
+from mocap.nan_statistics import nanmedian
 
 __all__ = ["REASONS", "SampleValidity", "detect_invalid_samples", "mask_invalid_samples"]
 
@@ -112,11 +113,11 @@ def _far(p: np.ndarray, valid: np.ndarray, *, far_min: float, far_mads: float) -
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)  # all-NaN columns: a marker never seen
         q = np.where(valid[..., None], p, np.nan)
-        centre = np.nanmedian(q[enough], axis=1)  # (F', 3)
+        centre = nanmedian(q[enough], axis=1)  # (F', 3)
         d = np.full((F, M), np.nan)
         d[enough] = np.linalg.norm(q[enough] - centre[:, None, :], axis=-1)
-        typical = np.nanmedian(d, axis=0)  # (M,)
-        mad = np.nanmedian(np.abs(d - typical), axis=0)
+        typical = nanmedian(d, axis=0)  # (M,)
+        mad = nanmedian(np.abs(d - typical), axis=0)
         limit = np.maximum(far_min, far_mads * 1.4826 * mad)
         out = (d - typical) > limit
     return out & valid
@@ -134,7 +135,7 @@ def _spikes(p: np.ndarray, valid: np.ndarray, *, far_min: float, half: int) -> n
     n_ok = np.isfinite(win[:, :, 0, :]).sum(axis=-1)  # (F, M)
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        med = np.nanmedian(win, axis=-1)  # (F, M, 3)
+        med = nanmedian(win, axis=-1)  # (F, M, 3)
         jump = np.linalg.norm(q - med, axis=-1)
     return valid & (n_ok >= 2) & (jump > far_min)
 

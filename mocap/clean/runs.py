@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["gap_runs", "nanmedian0", "nanquantile0", "run_lengths", "runs"]
+__all__ = ["gap_runs", "run_lengths", "runs"]
 
 
 def runs(mask: np.ndarray) -> np.ndarray:
@@ -30,21 +30,3 @@ def run_lengths(mask: np.ndarray) -> np.ndarray:
     for a, b in runs(m):
         out[a:b] = b - a
     return out
-
-
-def nanmedian0(a: np.ndarray) -> np.ndarray:
-    """Median over axis 0 ignoring NaN (NaN where a column has none); ``numpy.nanmedian`` loops in Python."""
-    s = np.sort(np.asarray(a, dtype=float), axis=0)  # NaN sort last
-    n = np.sum(np.isfinite(s), axis=0)
-    lo = np.clip((n - 1) // 2, 0, None)[None]
-    hi = np.clip(n // 2, 0, None)[None]
-    v = 0.5 * (np.take_along_axis(s, lo, axis=0)[0] + np.take_along_axis(s, hi, axis=0)[0])
-    return np.where(n > 0, v, np.nan)
-
-
-def nanquantile0(a: np.ndarray, q: float) -> np.ndarray:
-    """Quantile ``q`` (0…1, nearest rank) over axis 0 ignoring NaN (NaN where a column has none)."""
-    s = np.sort(np.asarray(a, dtype=float), axis=0)
-    n = np.sum(np.isfinite(s), axis=0)
-    k = np.clip(np.round(q * (n - 1)).astype(np.int64), 0, None)[None]
-    return np.where(n > 0, np.take_along_axis(s, k, axis=0)[0], np.nan)

@@ -12,8 +12,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from mocap.clean.runs import nanmedian0, nanquantile0
 from mocap.markers import MarkerSet
+from mocap.nan_statistics import nanmedian, nanquantile
 
 __all__ = ["distance_statistics", "segment_of", "segments_from_marker_set", "segments_from_rigidity"]
 
@@ -46,10 +46,10 @@ def distance_statistics(positions: np.ndarray, *, min_frames: int = 10) -> tuple
     for a in range(M):
         d = np.linalg.norm(q[:, a:a + 1] - q[:, a:], axis=-1)  # (F', M - a)
         n = np.sum(np.isfinite(d), axis=0)
-        med = nanmedian0(d)
+        med = nanmedian(d)
         dev = np.abs(d - med)
-        mad = nanmedian0(dev) * 1.4826
-        p95 = nanquantile0(dev, 0.95) / 1.96
+        mad = nanmedian(dev) * 1.4826
+        p95 = nanquantile(dev, 0.95) / 1.96
         ok = n >= min_frames
         length[a, a:] = np.where(ok, med, np.nan)
         spread[a, a:] = np.where(ok, mad, np.nan)

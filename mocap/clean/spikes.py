@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mocap.clean.runs import nanmedian0
+from mocap.nan_statistics import nanmedian
 
 __all__ = ["detect_spikes", "leave_one_out", "noise_sigma"]
 
@@ -160,7 +160,7 @@ def leave_one_out(positions: np.ndarray, present: np.ndarray, window: int = 4) -
 def _scale(err: np.ndarray, lev: np.ndarray) -> np.ndarray:
     """Per-marker robust per-coordinate σ of prediction errors ``(M,)`` from ``err (F, M)`` and leverage."""
     z = err / np.sqrt(1.0 + np.where(np.isfinite(lev), lev, 0.0))
-    return nanmedian0(z) / _CHI3_MEDIAN
+    return nanmedian(z) / _CHI3_MEDIAN
 
 
 def _local_max(score: np.ndarray, cand: np.ndarray, window: int) -> np.ndarray:

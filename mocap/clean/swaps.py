@@ -25,7 +25,8 @@ from typing import NamedTuple
 
 import numpy as np
 
-from mocap.clean.runs import nanmedian0, runs
+from mocap.clean.runs import runs
+from mocap.nan_statistics import nanmedian
 
 __all__ = ["SwapEvent", "continuity_predictions", "detect_swaps", "rigid_partners"]
 
@@ -237,7 +238,7 @@ def detect_swaps(positions: np.ndarray, length: np.ndarray, spread: np.ndarray,
     for _ in range(rounds):
         pred, since = continuity_predictions(pos)
         err1 = np.where(since == 1, np.linalg.norm(pos - pred, axis=-1), np.nan)
-        scale1 = np.nan_to_num(nanmedian0(err1) / _CHI3_MEDIAN * 3.0, nan=0.01)
+        scale1 = np.nan_to_num(nanmedian(err1) / _CHI3_MEDIAN * 3.0, nan=0.01)
         scale1 = np.maximum(scale1, min_sigma)
         E, T = _pair_costs(pos, pred, since, pairs, partners, length, sigma, scale1, penalty, cap)
         states, saving = _viterbi(E, T)
