@@ -55,12 +55,18 @@ def main() -> None:
         two = timed("pool-2", n_workers=2)
         from distributed import LocalCluster
 
-        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
+        # a cluster as README shows it: workers that import the pipeline when they start (--preload),
+        # started before the batch (an existing cluster outlives many batches)
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                          preload=["retarget.pipeline.batch"]) as cluster:
             dask = timed("dask-2", scheduler=cluster.scheduler_address)
+            dask_again = timed("dask-2 again", scheduler=cluster.scheduler_address)
         result = {"clips": args.clips, "seconds_per_clip": args.seconds, "pool1_s": round(one, 2),
                   "pool2_s": round(two, 2), "dask2_s": round(dask, 2), "speedup_2_workers": round(one / two, 3),
-                  "dask_vs_pool": round(dask / two, 3)}
-        print(f"2 workers vs 1: {one / two:.2f}x (issue 19: >= 1.85); Dask vs pool: {dask / two:.2f} (issue 19: <= 1.10)")
+                  "dask_vs_pool": round(dask / two, 3),
+                  "dask2_again_s": round(dask_again, 2), "dask_again_vs_pool": round(dask_again / two, 3)}
+        print(f"2 workers vs 1: {one / two:.2f}x (issue 19: >= 1.85); Dask vs pool: {dask / two:.2f}, "
+              f"a second batch on the same workers {dask_again / two:.2f} (issue 19: <= 1.10)")
         print(json.dumps(result))
     finally:
         shutil.rmtree(root, ignore_errors=True)

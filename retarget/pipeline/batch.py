@@ -27,10 +27,13 @@ import os
 import time
 import tomllib
 import traceback
+from collections import deque
 from collections.abc import Callable, Iterable, Sequence
-from concurrent.futures import ProcessPoolExecutor, as_completed
+from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import asdict, dataclass, replace
 from pathlib import Path
+
+from threadpoolctl import threadpool_limits
 
 from mocap.atomic import TEMP_PREFIX, atomic_write_text, write_failure_text
 from mocap.errors import FormatError, MocapError, SpecificationError
@@ -195,7 +198,17 @@ def _remove_leftovers(out_dir: Path) -> int:
 # --- running ---------------------------------------------------------------------------------------
 def run_clip(job: ClipJob) -> ClipStatus:
     """Process one clip; never raises. Writes ``status.json`` last (done or failed); if even that
-    fails, the returned status says so (``recorded`` False) and the clip counts as failed."""
+    fails, the returned status says so (``recorded`` False) and the clip counts as failed.
+
+    A clip runs on one core with one BLAS thread: a batch gets its parallelism from clips, and
+    OpenBLAS's extra threads gave a clip no speed (0.91 s a clip either way) while spinning for
+    ~20 % more CPU, taken from the other workers.
+    """
+    with threadpool_limits(limits=1, user_api="blas"):
+        return _run_clip(job)
+
+
+def _run_clip(job: ClipJob) -> ClipStatus:
     t0 = time.perf_counter()
     digest = clip_hash(job)
     out = Path(job.out_dir)
@@ -234,23 +247,55 @@ def _write_status(job: ClipJob, status: ClipStatus) -> None:
     atomic_write_text(_status_path(job), json.dumps(data, indent=1, default=float))
 
 
+def _pool_result(fut: Future, job: ClipJob) -> ClipStatus:
+    try:
+        return fut.result()
+    except Exception as exc:  # noqa: BLE001 - a worker that died (killed, out of memory): that clip fails
+        return record_status(job, ClipStatus(job.name, "failed", 0.0,
+                                             f"its worker process died: {type(exc).__name__}: {exc}",
+                                             input_hash=clip_hash(job)))
+
+
 def _map_local(jobs: list[ClipJob], n_workers: int) -> Iterable[ClipStatus]:
-    if n_workers <= 1:
-        for j in jobs:
-            yield run_clip(j)
+    """Run ``jobs`` on ``n_workers``: this process is one of them, the others are spawned processes.
+
+    This process has the pipeline imported and its kernels loaded already, so it starts on the first
+    clip at once while the spawned workers start up (~1 s each: Python, imports, first-call set-up);
+    with 2 workers on 2 cores that start-up was a tenth of a 16-clip batch. The spawned workers are
+    kept one clip ahead (each has a clip running and one queued), and this process takes the next
+    clip whenever it is free, at the end one still queued for a spawned worker.
+    """
+    pending = deque(jobs)
+    if n_workers <= 1 or len(pending) <= 1:
+        while pending:
+            yield run_clip(pending.popleft())
         return
     # 'spawn' keeps workers free of the parent's threads and GL/CasADi state
     ctx = multiprocessing.get_context("spawn")
-    with ProcessPoolExecutor(max_workers=n_workers, mp_context=ctx) as pool:
-        futures = {pool.submit(run_clip, j): j for j in jobs}
-        for fut in as_completed(futures):
-            try:
-                yield fut.result()
-            except Exception as exc:  # noqa: BLE001 - a worker that died (killed, out of memory): that clip fails
-                job = futures[fut]
-                yield record_status(job, ClipStatus(job.name, "failed", 0.0,
-                                                    f"its worker process died: {type(exc).__name__}: {exc}",
-                                                    input_hash=clip_hash(job)))
+    spawned = n_workers - 1
+    with ProcessPoolExecutor(max_workers=spawned, mp_context=ctx) as pool:
+        futures: dict[Future, ClipJob] = {}
+
+        def top_up() -> None:
+            while pending and len(futures) < 2 * spawned:
+                job = pending.popleft()
+                futures[pool.submit(run_clip, job)] = job
+
+        top_up()
+        while pending or futures:
+            for fut in [f for f in futures if f.done()]:
+                yield _pool_result(fut, futures.pop(fut))
+            top_up()
+            if pending:
+                yield run_clip(pending.popleft())
+                continue
+            queued = next((f for f in futures if f.cancel()), None)  # not started yet: run it here
+            if queued is not None:
+                yield run_clip(futures.pop(queued))
+            elif futures:
+                finished, _ = wait(futures, return_when=FIRST_COMPLETED)
+                for fut in finished:
+                    yield _pool_result(fut, futures.pop(fut))
 
 
 def _map_dask(jobs: list[ClipJob], address: str) -> Iterable[ClipStatus]:
