@@ -45,11 +45,14 @@ def test_identity_rotation_copy_is_exact(walk):
 
 @pytest.mark.slow
 def test_identity_transfer_of_an_ik_fit_keeps_the_toes():
-    """An IK-fitted walk (σ 2 mm) retargeted onto its own skeleton keeps its toes at push-off and its
-    joints where they were. (With the ball held on the foot segment, which rolls forward as the heel
-    rises, the toes were flattened: 95th percentile 34°; and a foot's second point placed by a shape
-    from one frame moved the joints by 1.2 % of the extent.) The holds still take the fit's
-    few-mm jitter out of the planted feet, which bounds the figures below (issue 14 asks 2° and 1e-3)."""
+    """An IK-fitted walk (σ 2 mm) retargeted onto its own skeleton comes back: joints within 1e-3 of
+    the walk's extent (issue 14), toes within 2.5° (95th percentile; issue 14 asks 2°: what is left is
+    the fit's own 2-4° toe jitter in foot-flat, which the holds flatten). Each of these broke it
+    once: the ball held on the foot segment, which rolls forward as the heel rises (toes flattened at
+    push-off, 95th percentile 34°); a foot's second point placed by a shape from one frame (joints
+    moved by 1.2 % of the extent); a landing ramp toward a point's own correction while the heel
+    already held the foot, and a full-weight toe tip (the ankle rolled by 5-13° at heel strike,
+    1.45e-3 of the extent)."""
     from mocap.synth import ArtifactSpec, CaptureSpec, MotionSpec, synthesize
     from retarget.ik import MarkerIK
     from retarget.pipeline.stages import LOWPASS_HZ, smooth_fit
@@ -65,8 +68,10 @@ def test_identity_transfer_of_an_ik_fit_keeps_the_toes():
     extent = np.ptp(P0.reshape(-1, 3), axis=0).max()
     moved = np.linalg.norm(P1 - P0, axis=-1).max() / extent
     print(f"toes p95 {np.percentile(toe_change, 95):.2f} deg, max {toe_change.max():.2f}; joints max {moved:.2e} of the extent")
-    assert np.percentile(toe_change, 95) < 3.0 and toe_change.max() < 6.0
-    assert moved < 2e-3 and r.report["foot_skating_mm"] < 0.5 and r.report["limit_violations"] == 0
+    assert np.percentile(toe_change, 95) < 2.5 and toe_change.max() < 5.0
+    assert moved < 1e-3 and r.report["limit_violations"] == 0
+    # the holds still take the fit's jitter out of the planted feet (the source's own skating: 17 mm)
+    assert r.report["foot_skating_mm"] < 0.3
 
 
 def test_identity_with_contacts_is_exact(walk):

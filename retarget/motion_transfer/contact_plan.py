@@ -176,6 +176,12 @@ def _smoothstep(t: np.ndarray) -> np.ndarray:
     return t * t * (3.0 - 2.0 * t)
 
 
+#: Weight of the toe tip's hold relative to the other points: with the ball held, the tip's one job is to
+#: keep the toes flat as the heel rises; at full weight a rigid toe segment that cannot keep two jittering
+#: anchors at their exact distance rolled the ankle by degrees for a fraction of a millimetre.
+TOE_TIP_WEIGHT = 0.1
+
+
 def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[ContactPoint], blend: int,
                     weight: float, heights: np.ndarray | None = None,
                     firmness: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
@@ -193,14 +199,18 @@ def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[Contac
     pose, which a stiff hold on a near-straight leg turned into joint moves of centimetres.)
     The target height is ``heights (F, P)`` (0 for a point on the sole, a joint centre's contact
     height otherwise, plus any rise of the source point within the phase). Within ``blend`` frames
-    before a phase the correction needed at landing is ramped in; after one, the IK lets its
-    correction fade (:class:`~retarget.ik.point_ik.PointIK`).
+    before a phase the correction needed at landing is ramped in, unless another point of the same
+    foot is held then (that hold places the foot; a ramp from a foot still pitched toward this
+    point's landing correction rolled the ankle); after one, the IK lets its correction fade
+    (:class:`~retarget.ik.point_ik.PointIK`). Toe tips are held with :data:`TOE_TIP_WEIGHT`.
     """
     F, P, _ = x.shape
     z = np.zeros((F, P)) if heights is None else np.asarray(heights, float)
     firm = np.ones((F, P)) if firmness is None else np.clip(np.asarray(firmness, float), 0.0, 1.0)
     targets = x.copy()
     weights = np.zeros((F, P))
+    factor = np.where([pt.role == "toe" for pt in points], TOE_TIP_WEIGHT, 1.0)[None] * np.ones((F, 1))
+    mates = [[k for k in range(P) if k != p and points[k].side == points[p].side] for p in range(P)]
     # by landing frame; of points landing together the stiller one first (it anchors the other)
     phases = sorted((a, -firm[a, p], b, p) for p in range(P) for a, b in contact_phases(contacts[:, p]))
     held: list[tuple[int, int, int, np.ndarray]] = []
@@ -223,13 +233,15 @@ def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[Contac
         held.append((a, b, p, A))
         targets[a:b, p, :2] = A
         targets[a:b, p, 2] = z[a:b, p]
-        weights[a:b, p] = weight * firm[a:b, p]
+        weights[a:b, p] = weight * firm[a:b, p] * factor[a:b, p]
         landing = targets[a, p] - x[a, p]
         for k in range(1, blend + 1):
             f = a - k
-            if f < 0 or contacts[f, p] or weights[f, p] > 0:
+            # no ramp while another point of the foot is held: that hold places the foot, and a ramp
+            # toward this point's landing correction from a foot still pitched rolled the ankle
+            if f < 0 or contacts[f, p] or weights[f, p] > 0 or contacts[f, mates[p]].any():
                 break
             alpha = float(_smoothstep(np.array(1.0 - k / (blend + 1.0))))
             targets[f, p] = x[f, p] + alpha * landing
-            weights[f, p] = weight * alpha * firm[a, p]
+            weights[f, p] = weight * alpha * firm[a, p] * factor[a, p]
     return targets, weights
