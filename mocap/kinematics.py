@@ -12,6 +12,7 @@ recursive traversal itself (push, multiply, visit children, pop), kept as an exe
 
 from __future__ import annotations
 
+import weakref
 from typing import NamedTuple
 
 import numpy as np
@@ -126,9 +127,19 @@ def joint_positions(skeleton: Skeleton, q: np.ndarray) -> np.ndarray:
     return forward_kinematics(skeleton, q)[..., :3, 3]
 
 
+#: Rest transforms by skeleton (a Skeleton is immutable and hashed by identity): a retarget asks for
+#: both skeletons' rest poses a dozen times, at ~4 ms each for one frame of FK.
+_REST_TRANSFORMS: weakref.WeakKeyDictionary[Skeleton, np.ndarray] = weakref.WeakKeyDictionary()
+
+
 def rest_transforms(skeleton: Skeleton) -> np.ndarray:
-    """``world_T_joint (J, 4, 4)`` of the rest pose: every DOF at 0 (at its bound where 0 is outside)."""
-    return forward_kinematics(skeleton, skeleton.zero_pose(1))[0]
+    """``world_T_joint (J, 4, 4)`` of the rest pose: every DOF at 0 (at its bound where 0 is outside).
+    Computed once per skeleton; each call returns a fresh copy."""
+    T = _REST_TRANSFORMS.get(skeleton)
+    if T is None:
+        T = forward_kinematics(skeleton, skeleton.zero_pose(1))[0]
+        _REST_TRANSFORMS[skeleton] = T
+    return T.copy()
 
 
 def rest_pose(skeleton: Skeleton) -> tuple[np.ndarray, np.ndarray]:

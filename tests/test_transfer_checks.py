@@ -373,3 +373,21 @@ def test_floor_penetration_and_jitter_docstring_maths():
     t = np.arange(20)[:, None] / rate
     assert mm.mean_abs_acceleration(t ** 2, rate) == pytest.approx(2.0)  # |q''| = 2 for q = t²
     assert mm.rotation_difference(np.eye(3), Rotation.from_rotvec([0, 0, 0.3]).as_matrix()) == pytest.approx(0.3)
+
+
+@pytest.mark.parametrize("rig", ["human", "game", "humanoid_robot"])
+def test_place_root_transforms_equal_forward_kinematics(rig):
+    """place_root shifts the transforms of the unplaced pose instead of a second FK: they must be the
+    transforms of the pose it returns, whichever joint is placed, with limits clipping the translation."""
+    from mocap.kinematics import forward_kinematics
+    from retarget.motion_transfer.humanoid import place_root, root_unplaced
+
+    sk = load_rig(rig).skeleton
+    rng = np.random.default_rng(5)
+    q = sk.zero_pose(40) + rng.normal(0.0, 0.3, (40, sk.n_dofs))
+    for joint in (0, sk.n_joints // 2):
+        target = rng.normal(0.0, 2.0, (40, 3))
+        q2, T = place_root(sk, q, joint, target, root_unplaced(sk, q, joint))
+        np.testing.assert_allclose(T, forward_kinematics(sk, q2), rtol=0, atol=1e-12)
+        q3, T3 = place_root(sk, q, joint, target)
+        np.testing.assert_array_equal(q3, q2)

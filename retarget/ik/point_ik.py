@@ -169,9 +169,10 @@ class PointIK:
         w_target = _axis_weights(w_target, self.n_points)
         x_ref = self.positions(q_ref)
         z = x_ref[:, 2]
-        meets = (np.all(z >= z_lower - tol) and np.all(z <= z_upper + tol)
-                 and np.all(np.sum(w_target * (x_ref - targets) ** 2, axis=1) < 1e-12)
-                 and np.all(np.abs(dp) < 1e-12))
+        # ndarray methods, not np.all: this runs for every frame, and numpy's wrappers cost more than the test
+        meets = bool((z >= z_lower - tol).all() and (z <= z_upper + tol).all()
+                     and ((w_target * (x_ref - targets) ** 2).sum(axis=1) < 1e-12).all()
+                     and (np.abs(dp) < 1e-12).all())
         if meets:
             return IKFrameResult(q_ref.copy(), True, 0, False)
         start = np.clip(q_ref[self.free] + dp if x0 is None else x0, self.lower, self.upper)
@@ -218,14 +219,14 @@ class PointIK:
             it, status = k.run()
             iterations += it
             z = k.evaluate()[:, 2]
-            inside = bool(np.all(z >= z_lower - tol) and np.all(z <= z_upper + tol))
+            inside = bool((z >= z_lower - tol).all() and (z <= z_upper + tol).all())
             if inside:
                 q_inside = k.q.copy()
             holds = (k.z_bound - z) * np.where(high, -1.0, 1.0) > 0  # its quadratic pushes it into the band
             new_low = (low & holds) | (z < z_lower - tol)
             new_high = (high & holds) | (z > z_upper + tol)
             miss = np.where(new_low | new_high, np.abs(z - bound), 0.0)
-            if np.array_equal(new_low, low) and np.array_equal(new_high, high) and np.all(miss <= tol):
+            if (new_low == low).all() and (new_high == high).all() and (miss <= tol).all():
                 break
             shift += np.where(low & new_low, bound - z, 0.0) + np.where(high & new_high, bound - z, 0.0)
             low[:], high[:] = new_low, new_high

@@ -46,6 +46,7 @@ import numpy as np
 
 from mocap.errors import SpecificationError
 from mocap.kinematics import (
+    FKResult,
     forward_kinematics,
     forward_kinematics_full,
     rest_pose,
@@ -92,6 +93,7 @@ from retarget.motion_transfer.rest_alignment import (
 __all__ = [
     "place_root",
     "project_pose",
+    "root_unplaced",
     "source_rotations_from_rest",
     "transfer",
     "transfer_rotations",
@@ -174,20 +176,42 @@ def project_pose(skeleton: Skeleton, desired: np.ndarray, has: np.ndarray,
     return q
 
 
-def place_root(skeleton: Skeleton, q: np.ndarray, joint: int, position: np.ndarray) -> np.ndarray:
-    """Set the translation DOFs above ``joint`` so that it sits at ``position (F, 3)`` (least squares)."""
-    trans = [i for i in range(skeleton.n_dofs)
-             if not skeleton.dof_is_rotation[i] and skeleton.ancestors[joint, skeleton.dof_joint[i]]]
+def place_root(skeleton: Skeleton, q: np.ndarray, joint: int, position: np.ndarray,
+               unplaced: FKResult | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Set the translation DOFs above ``joint`` so that it sits at ``position (F, 3)`` (least squares).
+
+    Returns ``q (F, D)`` and its world transforms ``(F, J, 4, 4)``. ``unplaced`` is the FK of ``q``
+    with those DOFs at 0 (:func:`root_unplaced`; computed if None). A translation DOF moves its
+    joint's subtree rigidly along its world axis, so the placed transforms are the unplaced ones
+    shifted: one FK serves every placement of the same rotations.
+    """
+    trans = _root_translations(skeleton, joint)
     out = np.array(q, float)
     if not trans:
-        return out
-    out[:, trans] = 0.0
-    fk = forward_kinematics_full(skeleton, out)
+        return out, forward_kinematics(skeleton, out)
+    fk = root_unplaced(skeleton, out, joint) if unplaced is None else unplaced
     delta = position - fk.world_T_joint[:, joint, :3, 3]
     A = np.swapaxes(fk.dof_axis_world[:, trans], -1, -2)  # (F, 3, k)
-    out[:, trans] = np.einsum("fka,fa->fk", np.linalg.pinv(A), delta)
-    out[:, trans] = np.clip(out[:, trans], skeleton.lower[trans], skeleton.upper[trans])
-    return out
+    out[:, trans] = np.clip(np.einsum("fka,fa->fk", np.linalg.pinv(A), delta),
+                            skeleton.lower[trans], skeleton.upper[trans])
+    T = fk.world_T_joint.copy()
+    origins = T[..., :3, 3]  # a view (F, J, 3)
+    for k, i in enumerate(trans):
+        moved = skeleton.ancestors[:, skeleton.dof_joint[i]]  # the DOF's joint and its subtree
+        origins[:, moved] += (A[:, :, k] * out[:, i, None])[:, None, :]
+    return out, T
+
+
+def _root_translations(skeleton: Skeleton, joint: int) -> list[int]:
+    return [i for i in range(skeleton.n_dofs)
+            if not skeleton.dof_is_rotation[i] and skeleton.ancestors[joint, skeleton.dof_joint[i]]]
+
+
+def root_unplaced(skeleton: Skeleton, q: np.ndarray, joint: int) -> FKResult:
+    """FK of ``q (F, D)`` with the translation DOFs above ``joint`` at 0 (for :func:`place_root`)."""
+    out = np.array(q, float)
+    out[:, _root_translations(skeleton, joint)] = 0.0
+    return forward_kinematics_full(skeleton, out)
 
 
 def transfer(motion: Motion, target: Rig | Skeleton | Motion | str, *,
@@ -272,16 +296,15 @@ def _transfer_humanoid(motion: Motion, mapping: JointMapping, tgt_sites: tuple, 
         scale = _size(tgt) / max(_size(src), 1e-9)
     pt = _pelvis(tgt, mapping.target_labels)
     pelvis_path = scale * fk_s[:, _pelvis(src, mapping.source_labels), :3, 3]
-    q = place_root(tgt, q, pt, pelvis_path)
+    unplaced = root_unplaced(tgt, q, pt)
+    q, fk_naive = place_root(tgt, q, pt, pelvis_path, unplaced)
 
     plan = plan_contacts(mapping, align, fk_s, rate, source_sites=src_sites, target_sites=tgt_sites,
                          level_feet=level_feet, scale=scale, options=options.contact,
                          creep_speed=options.creep_speed, given=given)
-    fk_naive = forward_kinematics(tgt, q)
     offset = vertical_offset(plan, fk_naive) if options.floor_offset else 0.0
     if offset:
-        q = place_root(tgt, q, pt, pelvis_path + np.array([0.0, 0.0, offset]))
-        fk_naive = forward_kinematics(tgt, q)
+        q, fk_naive = place_root(tgt, q, pt, pelvis_path + np.array([0.0, 0.0, offset]), unplaced)
     naive = q.copy()
 
     hand_points, hand_targets = _hand_targets(mapping, fk_s, scale, offset) if options.hands else ((), None)
