@@ -208,6 +208,13 @@ def _starting_poses(tracked: np.ndarray | None, rows_src: np.ndarray, start_sk: 
     return q0, source, tracked
 
 
+#: The final solve stops when the cost (½ χ², residuals in units of the noise σ) falls by less than
+#: this fraction twice in a row: ~10⁻³ in χ² for a trial's ~10³, far below a parameter change of 0.1 σ
+#: (Δχ² = 0.01). At 10⁻⁹ the solver crawled on for 42-81 iterations, 12-22 s of a 20 s ROM's 18-29 s, and
+#: moved lengths and offsets by less than 0.05 mm against the truth (5 seeds).
+FINAL_RELATIVE_DECREASE = 1e-6
+
+
 def _solve_with_reseeding(model: CalibrationModel, pb: JointProblem, q0: np.ndarray, theta0: np.ndarray,
                           W: np.ndarray, Y: np.ndarray, opts: CalibrationOptions, say):
     """A short first solve; then frames stuck in a local minimum (an arm folded the wrong way) are
@@ -225,7 +232,8 @@ def _solve_with_reseeding(model: CalibrationModel, pb: JointProblem, q0: np.ndar
             break
         say(f"re-seeded {improved.size} frame(s) stuck in a local minimum")
         sol = solve(model, pb, q_new, sol.theta, **first)
-    return solve(model, pb, sol.q, sol.theta, max_iter=opts.max_iter)
+    final: dict[str, Any] = {} if opts.solver == "ipopt" else {"tol": FINAL_RELATIVE_DECREASE}
+    return solve(model, pb, sol.q, sol.theta, max_iter=opts.max_iter, **final)
 
 
 def _residuals(model: CalibrationModel, q: np.ndarray, scale: np.ndarray, offsets: np.ndarray, Y: np.ndarray,
