@@ -175,7 +175,8 @@ class PointIK:
                      and (np.abs(dp) < 1e-12).all())
         if meets:
             return IKFrameResult(q_ref.copy(), True, 0, False)
-        start = np.clip(q_ref[self.free] + dp if x0 is None else x0, self.lower, self.upper)
+        # minimum/maximum rather than np.clip: its wrapper costs more than the clip on these sizes
+        start = np.minimum(np.maximum(q_ref[self.free] + dp if x0 is None else x0, self.lower), self.upper)
         if self.kernel is not None:
             r = self._solve_lm(q_ref, start, dp, targets, w_target, z_lower, z_upper)
             if r is not None:
@@ -201,12 +202,13 @@ class PointIK:
         k.w_target[:] = w_target
         tol = self.floor_tolerance
         low, high, shift = self._held_low, self._held_high, self._shift
-        z = self.positions_of_free(start)[:, 2]
+        z = k.evaluate()[:, 2]  # at the start (k.q); read before the next evaluation overwrites it
         low |= z < z_lower
         high |= z > z_upper
         low &= np.isfinite(z_lower)
         high &= np.isfinite(z_upper) & ~low
         bound = np.where(low, z_lower, np.where(high, z_upper, 0.0))
+        lo_tol, hi_tol = z_lower - tol, z_upper + tol
         iterations = 0
         q_inside = None
         for _ in range(_ACTIVE_SET_ROUNDS):
@@ -219,14 +221,14 @@ class PointIK:
             it, status = k.run()
             iterations += it
             z = k.evaluate()[:, 2]
-            inside = bool((z >= z_lower - tol).all() and (z <= z_upper + tol).all())
+            inside = bool((z >= lo_tol).all() and (z <= hi_tol).all())
             if inside:
                 q_inside = k.q.copy()
             holds = (k.z_bound - z) * np.where(high, -1.0, 1.0) > 0  # its quadratic pushes it into the band
-            new_low = (low & holds) | (z < z_lower - tol)
-            new_high = (high & holds) | (z > z_upper + tol)
+            new_low = (low & holds) | (z < lo_tol)
+            new_high = (high & holds) | (z > hi_tol)
             miss = np.where(new_low | new_high, np.abs(z - bound), 0.0)
-            if (new_low == low).all() and (new_high == high).all() and (miss <= tol).all():
+            if not ((new_low ^ low) | (new_high ^ high)).any() and miss.max() <= tol:
                 break
             shift += np.where(low & new_low, bound - z, 0.0) + np.where(high & new_high, bound - z, 0.0)
             low[:], high[:] = new_low, new_high
