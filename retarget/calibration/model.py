@@ -28,16 +28,11 @@ SX Hessian takes ~20 s at ``K = 30`` on two cores, where the Schur solver is don
 
 from __future__ import annotations
 
-import contextlib
-import ctypes
-import glob
-import os
-from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
-from typing import Literal
 
 import casadi as ca
 import numpy as np
+from threadpoolctl import threadpool_limits
 
 from mocap.kinematics import rest_transforms
 from mocap.markers import MarkerSet
@@ -328,37 +323,14 @@ def parameter_sd(information: np.ndarray, sigma: float) -> np.ndarray:
 
 
 # --- the joint problem ---------------------------------------------------------------------------
-# openblas_set_num_threads_local once found; False when this numpy's OpenBLAS lacks it
-_BLAS_SET_LOCAL: Callable[[int], int] | Literal[False] | None = None
 
 
-@contextlib.contextmanager
-def single_threaded_blas() -> Iterator[None]:
-    """Run the block with numpy's OpenBLAS on one thread (this thread only), where that is possible.
+def single_threaded_blas() -> threadpool_limits:
+    """A context in which numpy's BLAS runs on one thread (``threadpoolctl``, which knows every BLAS
+    build numpy and scipy ship; the limit holds for the whole process while the block runs).
 
     The normal equations are many small products (51 × 123 by 123 × 146 per frame); OpenBLAS threads
     them, and on a loaded two-core machine that made an iteration 4–8× slower (measured 0.29 s vs
-    0.066 s for one frame batch at K = 60). Uses ``openblas_set_num_threads_local`` of the OpenBLAS
-    bundled with numpy; a no-op if it is not found.
+    0.066 s for one frame batch at K = 60).
     """
-    global _BLAS_SET_LOCAL
-    if _BLAS_SET_LOCAL is None:
-        _BLAS_SET_LOCAL = False
-        here = os.path.join(os.path.dirname(np.__file__), os.pardir, "numpy.libs")
-        for path in sorted(glob.glob(os.path.join(here, "libscipy_openblas*.so*"))) + sorted(
-                glob.glob(os.path.join(here, "libopenblas*.so*"))):
-            try:
-                fn = ctypes.CDLL(path).openblas_set_num_threads_local
-            except (OSError, AttributeError):
-                continue
-            fn.restype, fn.argtypes = ctypes.c_int, [ctypes.c_int]
-            _BLAS_SET_LOCAL = fn
-            break
-    if not _BLAS_SET_LOCAL:
-        yield
-        return
-    old = _BLAS_SET_LOCAL(1)
-    try:
-        yield
-    finally:
-        _BLAS_SET_LOCAL(max(0, old))
+    return threadpool_limits(limits=1, user_api="blas")
