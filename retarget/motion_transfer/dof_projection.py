@@ -177,19 +177,12 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
     first = np.abs(wrap_angle(C[:, 0])).sum(axis=1) + far[0]
     dist = np.abs(wrap_angle(C[:, None, 1:] - C[None, :, :-1])).sum(axis=-1)  # (S_now, S_before, F-1)
     dist = np.transpose(dist, (2, 0, 1)) + far[1:, :, None]  # (F-1, S_now, S_before)
-    S = C.shape[0]
-    table = dist.tolist()  # plain lists: a per-frame np.argmin over a handful of values costs more than the maths
+    # for every frame and every choice at the frame before, the nearest candidate (the first of
+    # equals, as argmin); only the walk along the chosen ones is sequential, on plain ints
+    nearest = np.argmin(dist, axis=1).tolist()  # (F-1, S_before)
     out = choice.tolist()
     for f in np.flatnonzero(ties).tolist():
-        if f == 0:
-            out[0] = int(np.argmin(first))
-        else:
-            rows, prev = table[f - 1], out[f - 1]
-            best, best_d = 0, float("inf")
-            for s in range(S):  # the candidate nearest the frame before (first wins a tie, as argmin)
-                if rows[s][prev] < best_d:
-                    best, best_d = s, rows[s][prev]
-            out[f] = best
+        out[f] = int(np.argmin(first)) if f == 0 else nearest[f - 1][out[f - 1]]
     return np.asarray(out, dtype=choice.dtype)
 
 
