@@ -93,6 +93,14 @@ def test_frame_jacobian_matches_finite_differences():
         xp = model.marker_positions(zp[:D], zp[D:D + S], zp[D + S:].reshape(M, 3))[0]
         xm = model.marker_positions(zm[:D], zm[D:D + S], zm[D + S:].reshape(M, 3))[0]
         np.testing.assert_allclose(J[0][:, col], (xp - xm).ravel() / (2 * h), atol=1e-7)
+    # several frames at once (the evaluation is bound to arrays per frame count): each frame's
+    # positions and Jacobian as when that frame is evaluated alone
+    qs = rng.uniform(-0.7, 0.7, (3, D))
+    xs, Js = model.jacobians(qs, scale, off)
+    np.testing.assert_allclose(xs, model.marker_positions(qs, scale, off), rtol=0, atol=1e-14)
+    for f in range(3):
+        x1, J1 = model.jacobians(qs[f:f + 1], scale, off)
+        np.testing.assert_allclose(Js[f], J1[0], rtol=0, atol=1e-14)
 
 
 def test_casadi_functions_have_python_names():
@@ -411,3 +419,42 @@ def test_cli_refuses_a_motion_file_as_the_trial(tmp_path, capsys):
     assert "walk.bvh: expected marker trajectories" in err and "Motion" in err
     assert "Traceback" not in err
     assert not out.exists()
+
+
+@pytest.mark.parametrize("rig", ["human", "small"])
+def test_block_normal_equations_equal_the_dense_jacobian_products(rig):
+    """The joint solver forms the offset blocks of its normal equations block by block (a marker moves
+    with its own offset only): they must equal JᵀJ and Jᵀr of the full Jacobian, gaps weighted out."""
+    from retarget.calibration.joint_solver import _normal_equations
+
+    rng = np.random.default_rng(11)
+    if rig == "small":
+        model, pb, q, theta, _ = _small_problem(rng, K=4)
+    else:
+        model = CalibrationModel(RIG.skeleton, RIG.markers)
+        K, M, D, P = 5, RIG.markers.n_markers, RIG.skeleton.n_dofs, model.n_shape
+        q = RIG.skeleton.zero_pose(K) + rng.normal(0.0, 0.2, (K, D))
+        theta = np.concatenate([np.ones(model.n_scales), RIG.markers.offsets.ravel()]) + rng.normal(0.0, 0.01, P)
+        w = (rng.random((K, M)) > 0.2).astype(float)
+        y = model.marker_positions(q, theta[:model.n_scales], theta[model.n_scales:].reshape(M, 3))
+        y = y + rng.normal(0.0, 0.01, y.shape)
+        A = rng.normal(size=(7, P))
+        pb = JointProblem(y=y, w=w, noise=0.004, prior_A=A, prior_b=rng.normal(size=7),
+                          pose_prior=np.eye(D) * 1e-3, q_lower=RIG.skeleton.lower, q_upper=RIG.skeleton.upper,
+                          theta_lower=theta - 1, theta_upper=theta + 1)
+    S, M, D = model.n_scales, model.marker_set.n_markers, model.skeleton.n_dofs
+    x, J = model.jacobians(q, theta[:S], theta[S:].reshape(M, 3))
+    sw = np.sqrt(np.repeat(pb.w, 3, axis=1)) / pb.noise
+    J = J * sw[..., None]
+    r = (x - pb.y).reshape(q.shape[0], -1) * sw
+    Jq, Jt = J[..., :D], J[..., D:]
+    H_qq, H_qt, H_tt, g_q, g_t = _normal_equations(model, pb, q, theta)
+    scale = np.abs(J).max() ** 2
+    np.testing.assert_allclose(H_qt, Jq.transpose(0, 2, 1) @ Jt, rtol=0, atol=1e-12 * scale)
+    Jt2 = Jt.reshape(-1, Jt.shape[-1])
+    np.testing.assert_allclose(H_tt, Jt2.T @ Jt2 + pb.prior_A.T @ pb.prior_A, rtol=0, atol=1e-12 * scale)
+    g_ref = Jt2.T @ r.ravel() + pb.prior_A.T @ (pb.prior_A @ theta - pb.prior_b)
+    np.testing.assert_allclose(g_t, g_ref, rtol=0, atol=1e-12 * scale)
+    np.testing.assert_allclose(g_q, (Jq.transpose(0, 2, 1) @ r[..., None])[..., 0] + q @ pb.pose_prior,
+                               rtol=0, atol=1e-12 * scale)  # (no posture prior in these problems)
+    assert H_qq.shape == (q.shape[0], D, D)

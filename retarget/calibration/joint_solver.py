@@ -67,22 +67,41 @@ def _cost(model: CalibrationModel, pb: JointProblem, q: np.ndarray, theta: np.nd
 
 
 def _normal_equations(model: CalibrationModel, pb: JointProblem, q: np.ndarray, theta: np.ndarray):
-    """Gauss–Newton blocks: H_qq (K, D, D), H_qθ (K, D, P), H_θθ (P, P), g_q (K, D), g_θ (P,)."""
+    """Gauss–Newton blocks: H_qq (K, D, D), H_qθ (K, D, P), H_θθ (P, P), g_q (K, D), g_θ (P,).
+
+    θ = (scales (S), offsets (3M)). A marker's position depends on its own offset only, through its
+    joint's rotation: the offset columns of a frame's Jacobian are 3×3 blocks on the diagonal, so
+    their products are taken block by block (the dense products of 146 columns were most of an
+    iteration).
+    """
     S, M = model.n_scales, model.marker_set.n_markers
     D = model.skeleton.n_dofs
+    K = q.shape[0]
     x, J = model.jacobians(q, theta[:S], theta[S:].reshape(M, 3))
     sw = np.sqrt(np.repeat(pb.w, 3, axis=1)) / pb.noise  # (K, 3M)
-    r = (x - pb.y).reshape(q.shape[0], -1) * sw
-    J *= sw[..., None]
-    Jq, Jt = np.ascontiguousarray(J[..., :D]), np.ascontiguousarray(J[..., D:])
+    r = (x - pb.y).reshape(K, -1) * sw
+    Jq = J[..., :D] * sw[..., None]
+    Js = J[..., D:D + S] * sw[..., None]
+    rows = np.arange(3 * M).reshape(M, 3)
+    Jo = J[:, rows[:, :, None], D + S + rows[:, None, :]] * sw.reshape(K, M, 3, 1)  # (K, M, 3, 3)
     JqT = Jq.transpose(0, 2, 1)
     _, g_posture, h_posture = _posture_terms(model, pb, q)
     H_qq = JqT @ Jq + pb.pose_prior[None] + h_posture  # batched BLAS; einsum with these shapes is ~10x slower
-    H_qt = JqT @ Jt
-    Jt2 = Jt.reshape(-1, Jt.shape[-1])
-    H_tt = Jt2.T @ Jt2 + pb.prior_A.T @ pb.prior_A
+    # the 3×3 blocks by batched matmul over (frame, marker): einsum with four indices was slower
+    JoT = Jo.swapaxes(-1, -2)
+    H_qo = (Jq.reshape(K, M, 3, D).swapaxes(-1, -2) @ Jo).transpose(0, 2, 1, 3).reshape(K, D, 3 * M)
+    H_qt = np.concatenate([JqT @ Js, H_qo], axis=2)
+    Js2 = Js.reshape(-1, S)
+    H_so = (Js.reshape(K, M, 3, S).swapaxes(-1, -2) @ Jo).sum(axis=0).transpose(1, 0, 2).reshape(S, 3 * M)
+    H_oo = np.zeros((3 * M, 3 * M))
+    blocks = (JoT @ Jo).sum(axis=0)  # (M, 3, 3)
+    for m in range(M):
+        H_oo[3 * m:3 * m + 3, 3 * m:3 * m + 3] = blocks[m]
+    H_tt = np.block([[Js2.T @ Js2, H_so], [H_so.T, H_oo]]) + pb.prior_A.T @ pb.prior_A
     g_q = (JqT @ r[..., None])[..., 0] + q @ pb.pose_prior + g_posture
-    g_t = Jt2.T @ r.ravel() + pb.prior_A.T @ (pb.prior_A @ theta - pb.prior_b)
+    g_o = (JoT @ r.reshape(K, M, 3, 1)).sum(axis=0).ravel()
+    g_t = np.concatenate([Js2.T @ r.ravel(), g_o])
+    g_t = g_t + pb.prior_A.T @ (pb.prior_A @ theta - pb.prior_b)
     return H_qq, H_qt, H_tt, g_q, g_t
 
 
@@ -103,7 +122,7 @@ def _reduced_step(blocks, lam: float, fq: np.ndarray, ft: np.ndarray, dq_fix: np
     P = ft.size
     # gradient plus the coupling to the prescribed (fixed) moves
     gq = g_q + (H_qq @ dq_fix[..., None])[..., 0] + H_qt @ dt_fix
-    gt = g_t + np.einsum("kdp,kd->p", H_qt, dq_fix) + H_tt @ dt_fix
+    gt = g_t + dq_fix.reshape(-1) @ H_qt.reshape(-1, P) + H_tt @ dt_fix
     dqq = np.einsum("kaa->ka", H_qq)
     dtt = np.diag(H_tt)
     floor = 1e-6 * max(float(np.mean(dqq)), float(np.mean(dtt)), 1e-12)
@@ -114,8 +133,8 @@ def _reduced_step(blocks, lam: float, fq: np.ndarray, ft: np.ndarray, dq_fix: np
     Stt = H_tt + np.diag(lam * np.maximum(dtt, floor))
     Stt = Stt * np.outer(ft, ft) + np.diag(~ft)
     gt = gt * ft
-    AinvC = np.linalg.solve(A, C)  # (K, D, P)
-    Ainvg = np.linalg.solve(A, gq[..., None])[..., 0]  # (K, D)
+    both = np.linalg.solve(A, np.concatenate([C, gq[..., None]], axis=2))  # one factorisation per frame
+    AinvC, Ainvg = both[..., :P], both[..., P]  # (K, D, P), (K, D)
     C2 = C.reshape(-1, P)
     Sch = Stt - C2.T @ AinvC.reshape(-1, P)
     rhs = gt - C2.T @ Ainvg.ravel()

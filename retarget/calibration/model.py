@@ -257,23 +257,37 @@ class CalibrationModel:
         """``positions (F, M, 3)`` and ``jacobian (F, 3M, D + S + 3M)`` (rows marker-major)."""
         q = np.atleast_2d(np.asarray(q, float))
         F = q.shape[0]
-        f, rows, cols = self._mapped_jacobian(F)
-        x, J = f(q.T, np.repeat(np.asarray(scale, float)[:, None], F, 1),
-                 np.tile(np.asarray(offsets, float).T, (1, F)))
-        x = np.asarray(x).reshape(3, F, -1).transpose(1, 2, 0)
+        ev, arrays, rows, cols = self._mapped_jacobian(F)
+        q_in, scale_in, offset_in, x, nonzeros = arrays
+        # CasADi reads and writes these arrays in place (column-major (D, F) is row-major (F, D)):
+        # no DM conversions, which took a third of the time of a call
+        q_in[:] = q
+        scale_in[:] = np.asarray(scale, float)[None]
+        offset_in[:] = np.asarray(offsets, float)[None]
+        ev()
         # Scatter the nonzeros through the fixed sparsity: a dense DM -> numpy copy is ~8x slower.
         n = self.skeleton.n_dofs + self.n_shape
         dense = np.zeros((3 * self.marker_set.n_markers, F * n))
-        dense[rows, cols] = np.asarray(J.nonzeros())
-        return x, np.ascontiguousarray(dense.reshape(-1, F, n).transpose(1, 0, 2))
+        dense[rows, cols] = nonzeros
+        return x.copy(), np.ascontiguousarray(dense.reshape(-1, F, n).transpose(1, 0, 2))
 
     def _mapped_jacobian(self, frames: int):
+        """The Jacobian mapped over ``frames``, bound to arrays it evaluates in place (cached per count)."""
         cache = self.__dict__.setdefault("_jacobian_cache", {})
         if frames not in cache:
             f = self.frame_jacobian.map(frames)
             rows, cols = f.sparsity_out(1).get_triplet()
-            cache[frames] = (f, np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64))
-        return cache[frames]
+            D, S, M = self.skeleton.n_dofs, self.n_scales, self.marker_set.n_markers
+            arrays = (np.zeros((frames, D)), np.zeros((frames, S)), np.zeros((frames, M, 3)),
+                      np.zeros((frames, M, 3)), np.zeros(f.sparsity_out(1).nnz()))
+            buf, ev = f.buffer()
+            for i, arr in enumerate(arrays[:3]):
+                buf.set_arg(i, memoryview(arr))  # type: ignore[arg-type, call-arg]  # the memoryview typemap gives the size
+            for i, arr in enumerate(arrays[3:]):
+                buf.set_res(i, memoryview(arr))  # type: ignore[arg-type, call-arg]  # (as in retarget.ik.lm_kernel)
+            # the buffer holds raw pointers into the arrays: both are kept together
+            cache[frames] = (ev, arrays, np.asarray(rows, dtype=np.int64), np.asarray(cols, dtype=np.int64), buf)
+        return cache[frames][:4]
 
 
 # --- what the data determine ---------------------------------------------------------------------
