@@ -77,13 +77,12 @@ def _normal_equations(model: CalibrationModel, pb: JointProblem, q: np.ndarray, 
     S, M = model.n_scales, model.marker_set.n_markers
     D = model.skeleton.n_dofs
     K = q.shape[0]
-    x, J = model.jacobians(q, theta[:S], theta[S:].reshape(M, 3))
+    x, Jq, Js, Jo = model.jacobian_blocks(q, theta[:S], theta[S:].reshape(M, 3))
     sw = np.sqrt(np.repeat(pb.w, 3, axis=1)) / pb.noise  # (K, 3M)
     r = (x - pb.y).reshape(K, -1) * sw
-    Jq = J[..., :D] * sw[..., None]
-    Js = J[..., D:D + S] * sw[..., None]
-    rows = np.arange(3 * M).reshape(M, 3)
-    Jo = J[:, rows[:, :, None], D + S + rows[:, None, :]] * sw.reshape(K, M, 3, 1)  # (K, M, 3, 3)
+    Jq *= sw[..., None]
+    Js *= sw[..., None]
+    Jo *= sw.reshape(K, M, 3, 1)  # (K, M, 3, 3)
     JqT = Jq.transpose(0, 2, 1)
     _, g_posture, h_posture = _posture_terms(model, pb, q)
     H_qq = JqT @ Jq + pb.pose_prior[None] + h_posture  # batched BLAS; einsum with these shapes is ~10x slower

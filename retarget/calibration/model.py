@@ -271,6 +271,46 @@ class CalibrationModel:
         dense[rows, cols] = nonzeros
         return x.copy(), np.ascontiguousarray(dense.reshape(-1, F, n).transpose(1, 0, 2))
 
+    def jacobian_blocks(self, q: np.ndarray, scale: np.ndarray,
+                        offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``positions (F, M, 3)`` and the nonzero blocks of :meth:`jacobians`: ``J_q (F, 3M, D)``,
+        ``J_scale (F, 3M, S)`` and ``J_offset (F, M, 3, 3)`` (marker m's rows by its own offset: a
+        marker moves with no other marker's offset). Scattered straight from the nonzeros, without
+        the dense ``(F, 3M, D + S + 3M)`` array, two thirds of which are those zeros."""
+        q = np.atleast_2d(np.asarray(q, float))
+        F = q.shape[0]
+        ev, arrays, rows, cols = self._mapped_jacobian(F)
+        q_in, scale_in, offset_in, x, nonzeros = arrays
+        q_in[:] = q
+        scale_in[:] = np.asarray(scale, float)[None]
+        offset_in[:] = np.asarray(offsets, float)[None]
+        ev()
+        D, S, M = self.skeleton.n_dofs, self.n_scales, self.marker_set.n_markers
+        targets = self._block_targets(F, rows, cols)
+        Jq, Js, Jo = np.zeros((F, 3 * M, D)), np.zeros((F, 3 * M, S)), np.zeros((F, M, 3, 3))
+        for out, (where, flat) in zip((Jq, Js, Jo), targets):
+            out.reshape(-1)[flat] = nonzeros[where]
+        return x.copy(), Jq, Js, Jo
+
+    def _block_targets(self, frames: int, rows: np.ndarray, cols: np.ndarray):
+        """For each block of :meth:`jacobian_blocks`, (which nonzeros, their flat index in it); cached."""
+        cache = self.__dict__.setdefault("_block_target_cache", {})
+        if frames not in cache:
+            D, S, M = self.skeleton.n_dofs, self.n_scales, self.marker_set.n_markers
+            n = D + S + 3 * M
+            f, c = cols // n, cols % n
+            in_q, in_s = c < D, (c >= D) & (c < D + S)
+            in_o = c >= D + S
+            o = c - D - S
+            if np.any(in_o & (o // 3 != rows // 3)):
+                raise AssertionError("a marker's position depends on another marker's offset")
+            cache[frames] = (
+                (np.flatnonzero(in_q), ((f * 3 * M + rows) * D + c)[in_q]),
+                (np.flatnonzero(in_s), ((f * 3 * M + rows) * S + (c - D))[in_s]),
+                (np.flatnonzero(in_o), (((f * M + rows // 3) * 3 + rows % 3) * 3 + o % 3)[in_o]),
+            )
+        return cache[frames]
+
     def _mapped_jacobian(self, frames: int):
         """The Jacobian mapped over ``frames``, bound to arrays it evaluates in place (cached per count)."""
         cache = self.__dict__.setdefault("_jacobian_cache", {})
