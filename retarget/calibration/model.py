@@ -255,21 +255,13 @@ class CalibrationModel:
 
     def jacobians(self, q: np.ndarray, scale: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """``positions (F, M, 3)`` and ``jacobian (F, 3M, D + S + 3M)`` (rows marker-major)."""
-        q = np.atleast_2d(np.asarray(q, float))
-        F = q.shape[0]
-        ev, arrays, rows, cols = self._mapped_jacobian(F)
-        q_in, scale_in, offset_in, x, nonzeros = arrays
-        # CasADi reads and writes these arrays in place (column-major (D, F) is row-major (F, D)):
-        # no DM conversions, which took a third of the time of a call
-        q_in[:] = q
-        scale_in[:] = np.asarray(scale, float)[None]
-        offset_in[:] = np.asarray(offsets, float)[None]
-        ev()
+        x, nonzeros, rows, cols = self._evaluate_jacobian(q, scale, offsets)
+        F = x.shape[0]
         # Scatter the nonzeros through the fixed sparsity: a dense DM -> numpy copy is ~8x slower.
         n = self.skeleton.n_dofs + self.n_shape
         dense = np.zeros((3 * self.marker_set.n_markers, F * n))
         dense[rows, cols] = nonzeros
-        return x.copy(), np.ascontiguousarray(dense.reshape(-1, F, n).transpose(1, 0, 2))
+        return x, np.ascontiguousarray(dense.reshape(-1, F, n).transpose(1, 0, 2))
 
     def jacobian_blocks(self, q: np.ndarray, scale: np.ndarray,
                         offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -277,20 +269,29 @@ class CalibrationModel:
         ``J_scale (F, 3M, S)`` and ``J_offset (F, M, 3, 3)`` (marker m's rows by its own offset: a
         marker moves with no other marker's offset). Scattered straight from the nonzeros, without
         the dense ``(F, 3M, D + S + 3M)`` array, two thirds of which are those zeros."""
-        q = np.atleast_2d(np.asarray(q, float))
-        F = q.shape[0]
-        ev, arrays, rows, cols = self._mapped_jacobian(F)
-        q_in, scale_in, offset_in, x, nonzeros = arrays
-        q_in[:] = q
-        scale_in[:] = np.asarray(scale, float)[None]
-        offset_in[:] = np.asarray(offsets, float)[None]
-        ev()
+        x, nonzeros, rows, cols = self._evaluate_jacobian(q, scale, offsets)
+        F = x.shape[0]
         D, S, M = self.skeleton.n_dofs, self.n_scales, self.marker_set.n_markers
         targets = self._block_targets(F, rows, cols)
         Jq, Js, Jo = np.zeros((F, 3 * M, D)), np.zeros((F, 3 * M, S)), np.zeros((F, M, 3, 3))
         for out, (where, flat) in zip((Jq, Js, Jo), targets):
             out.reshape(-1)[flat] = nonzeros[where]
-        return x.copy(), Jq, Js, Jo
+        return x, Jq, Js, Jo
+
+    def _evaluate_jacobian(self, q: np.ndarray, scale: np.ndarray,
+                           offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``positions (F, M, 3)`` (a copy), the Jacobian's nonzeros (the bound array: read it before the
+        next call) and their rows and columns in the mapped ``(3M, F·n)`` Jacobian."""
+        q = np.atleast_2d(np.asarray(q, float))
+        ev, arrays, rows, cols = self._mapped_jacobian(q.shape[0])
+        q_in, scale_in, offset_in, x, nonzeros = arrays
+        # CasADi reads and writes these arrays in place (column-major (D, F) is row-major (F, D)):
+        # no DM conversions, which took a third of the time of a call
+        q_in[:] = q
+        scale_in[:] = np.asarray(scale, float)[None]
+        offset_in[:] = np.asarray(offsets, float)[None]
+        ev()
+        return x.copy(), nonzeros, rows, cols
 
     def _block_targets(self, frames: int, rows: np.ndarray, cols: np.ndarray):
         """For each block of :meth:`jacobian_blocks`, (which nonzeros, their flat index in it); cached."""
