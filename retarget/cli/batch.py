@@ -59,7 +59,8 @@ def add_arguments(p: argparse.ArgumentParser) -> None:
                    "(a --subject carries its own calibrated set)")
     p.add_argument("-o", "--out", required=True, metavar="OUT_DIR", help="output folder")
     p.add_argument("--jobs", type=bounded_int(1, MAX_JOBS), default=None,
-                   help=f"local worker processes, 1 to {MAX_JOBS} (default: cores = {os.cpu_count()})")
+                   help=f"clips run at once, 1 to {MAX_JOBS}: this process and N-1 spawned worker processes "
+                        f"(default: cores = {os.cpu_count()})")
     p.add_argument("--scheduler", metavar="ADDRESS", help="submit clips to this Dask distributed scheduler instead")
     p.add_argument("--steps", default="fit,transfer,keys,render",
                    help="comma-separated steps to run (default: fit,transfer,keys,render)")

@@ -260,10 +260,12 @@ def _map_local(jobs: list[ClipJob], n_workers: int) -> Iterable[ClipStatus]:
     """Run ``jobs`` on ``n_workers``: this process is one of them, the others are spawned processes.
 
     This process has the pipeline imported and its kernels loaded already, so it starts on the first
-    clip at once while the spawned workers start up (~1 s each: Python, imports, first-call set-up);
-    with 2 workers on 2 cores that start-up was a tenth of a 16-clip batch. The spawned workers are
-    kept one clip ahead (each has a clip running and one queued), and this process takes the next
-    clip whenever it is free, at the end one still queued for a spawned worker.
+    clip at once while the spawned workers start up (~2 s each before their first clip: Python,
+    imports, first-call set-up; a fifth of a 16-clip batch on 2 cores). The spawned workers are kept
+    one clip ahead (each has a clip running and one queued), and this process takes the next clip
+    whenever it is free, at the end one still queued for a spawned worker. (A clip that crashes the
+    process outright, a native library's segfault, takes the batch down with it when it runs here;
+    the re-run resumes. A Python error never does: :func:`run_clip` catches it.)
     """
     pending = deque(jobs)
     if n_workers <= 1 or len(pending) <= 1:
