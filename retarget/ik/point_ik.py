@@ -213,6 +213,7 @@ class PointIK:
         q_inside = None
         for _ in range(_ACTIVE_SET_ROUNDS):
             held = low | high
+            any_held = bool(held.any())
             shift[~held] = 0.0
             k.active[:] = held
             k.z_bound[:] = bound + shift
@@ -224,6 +225,8 @@ class PointIK:
             inside = bool((z >= lo_tol).all() and (z <= hi_tol).all())
             if inside:
                 q_inside = k.q.copy()
+                if not any_held:  # nothing on a bound and nothing crossed one: the set is settled
+                    break
             holds = (k.z_bound - z) * np.where(high, -1.0, 1.0) > 0  # its quadratic pushes it into the band
             new_low = (low & holds) | (z < lo_tol)
             new_high = (high & holds) | (z > hi_tol)
