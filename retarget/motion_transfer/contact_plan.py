@@ -209,7 +209,7 @@ def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[Contac
     firm = np.ones((F, P)) if firmness is None else np.clip(np.asarray(firmness, float), 0.0, 1.0)
     targets = x.copy()
     weights = np.zeros((F, P))
-    factor = np.where([pt.role == "toe" for pt in points], TOE_TIP_WEIGHT, 1.0)[None] * np.ones((F, 1))
+    factor = [TOE_TIP_WEIGHT if pt.role == "toe" else 1.0 for pt in points]
     mates = [[k for k in range(P) if k != p and points[k].side == points[p].side] for p in range(P)]
     # by landing frame; of points landing together the stiller one first (it anchors the other)
     phases = sorted((a, -firm[a, p], b, p) for p in range(P) for a, b in contact_phases(contacts[:, p]))
@@ -233,7 +233,7 @@ def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[Contac
         held.append((a, b, p, A))
         targets[a:b, p, :2] = A
         targets[a:b, p, 2] = z[a:b, p]
-        weights[a:b, p] = weight * firm[a:b, p] * factor[a:b, p]
+        weights[a:b, p] = weight * firm[a:b, p] * factor[p]
         landing = targets[a, p] - x[a, p]
         for k in range(1, blend + 1):
             f = a - k
@@ -243,5 +243,5 @@ def contact_targets(x: np.ndarray, contacts: np.ndarray, points: Sequence[Contac
                 break
             alpha = float(_smoothstep(np.array(1.0 - k / (blend + 1.0))))
             targets[f, p] = x[f, p] + alpha * landing
-            weights[f, p] = weight * alpha * firm[a, p] * factor[a, p]
+            weights[f, p] = weight * alpha * firm[a, p] * factor[p]
     return targets, weights

@@ -187,9 +187,9 @@ def place_root(skeleton: Skeleton, q: np.ndarray, joint: int, position: np.ndarr
     """
     trans = _root_translations(skeleton, joint)
     out = np.array(q, float)
-    if not trans:
-        return out, forward_kinematics(skeleton, out)
     fk = root_unplaced(skeleton, out, joint) if unplaced is None else unplaced
+    if not trans:  # nothing to place: the unplaced pose is the pose
+        return out, fk.world_T_joint.copy()
     delta = position - fk.world_T_joint[:, joint, :3, 3]
     A = np.swapaxes(fk.dof_axis_world[:, trans], -1, -2)  # (F, 3, k)
     out[:, trans] = np.clip(np.einsum("fka,fa->fk", np.linalg.pinv(A), delta),
