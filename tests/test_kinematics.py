@@ -127,6 +127,9 @@ def test_cycles_unknown_parents_and_bad_limits_name_the_problem():
         Dof("knee", "rotation", (0, 1, 0), 1.0, 0.5)
     with pytest.raises(SpecificationError, match="unknown rig 'humna'; available: human"):
         load_rig("humna")
+    # a .json name is a file the user meant: its absence is said as such, not "unknown rig"
+    with pytest.raises(SpecificationError, match="subject_missing.json: no such rig file"):
+        load_rig("subject_missing.json")
 
 
 def test_skeleton_arrays_are_read_only():

@@ -174,7 +174,9 @@ def load_rig(name: str) -> Rig:
         text = resources.files("mocap.rigs").joinpath(f"{name}.json").read_text()
         return rig_from_dict(json.loads(text), source=f"{name}.json")
     p = Path(name)
-    if p.suffix.lower() == ".json" and p.exists():
+    if p.suffix.lower() == ".json":
+        if not p.exists():  # a path the user meant as a file: say so, not "unknown rig"
+            raise SpecificationError(f"{name}: no such rig file (built-in rigs: {', '.join(RIG_NAMES)})")
         return rig_from_file(p)
     raise SpecificationError(f"unknown rig {name!r}; available: {', '.join(RIG_NAMES)} (or a rig .json file)")
 
