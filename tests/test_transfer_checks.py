@@ -380,7 +380,7 @@ def test_place_root_transforms_equal_forward_kinematics(rig):
     """place_root shifts the transforms of the unplaced pose instead of a second FK: they must be the
     transforms of the pose it returns, whichever joint is placed, with limits clipping the translation."""
     from mocap.kinematics import forward_kinematics
-    from retarget.motion_transfer.humanoid import place_root, root_unplaced
+    from retarget.motion_transfer.root_placement import place_root, root_unplaced
 
     sk = load_rig(rig).skeleton
     rng = np.random.default_rng(5)
