@@ -57,10 +57,11 @@ class VideoFormat:
             raise ValueError(f"VideoFormat.keyframe_seconds must be positive, got {self.keyframe_seconds}")
 
 
-#: The formats by name. x264's ``ultrafast`` preset keeps the encoder to ~4 CPU ms per 1280x720 frame
-#: (the renderer needs the rest of the two cores), at ~8 Mb/s: half the size of ``mp4v`` at the same
-#: quality; ``superfast`` would save another quarter at twice the encoding time. libvpx's realtime
-#: mode at its fastest setting (``cpu-used 8``) is still ~5x slower than x264's ultrafast.
+#: The formats by name. x264's ``ultrafast`` preset is its cheapest: 11-14 CPU ms per 1280x720 preview
+#: frame on the 2-core machine the benchmarks run on (``bench/render.py``; the renderer needs ~31 ms of the
+#: two cores' time per frame), at ~9 Mb/s: half the size of ``mp4v``. ``superfast`` is ~4/3 of that time
+#: for a quarter less size. libvpx's realtime mode at its fastest setting (``cpu-used 8``) takes about twice
+#: x264's ultrafast time (``bench/render.py`` measures both).
 CODECS: dict[str, VideoFormat] = {
     "h264": VideoFormat("h264", "pyav", "libx264", "mp4",
                         options=(("preset", "ultrafast"), ("crf", "23")),
