@@ -14,7 +14,8 @@ import retarget.keyframes as kf
 from mocap import Dof, Motion, Skeleton, SpecificationError
 from mocap.keyframes import Keyframes
 from mocap.kinematics import attached_point_positions, forward_kinematics
-from retarget.contacts import contact_key_frames, detect_foot_contacts, foot_joints
+from retarget.contacts import contact_key_frames, detect_foot_contacts
+from retarget.foot_points import foot_joints
 from retarget.keyframes import (
     extract_keyframes,
     measurement_points,

@@ -10,7 +10,7 @@ from scipy.spatial.transform import Rotation
 from mocap.rigs import load_rig
 from mocap.rotations import rotation_angle_from_matrix, rotation_vector_from_matrix
 from mocap.synth import MotionSpec, make_motion
-from retarget.contacts import foot_points
+from retarget.foot_points import foot_points
 from retarget.ik.point_ik import PointIK, correction_weights
 from retarget.motion_transfer import TransferOptions, transfer
 from retarget.motion_transfer.mapping import label_joints

@@ -253,7 +253,7 @@ def test_contact_detection_finds_the_synthetic_truth(walk):
     pts = list(_points(m.skeleton))
     x = attached_point_positions(forward_kinematics(m.skeleton, m.q), [p.joint for p in pts], [p.offset for p in pts])
     det = detect_contacts(x, m.rate)
-    # the ball point rides on the toes (retarget.contacts.foot_points): the synthetic gait keeps the
+    # the ball point rides on the toes (retarget.foot_points.foot_points): the synthetic gait keeps the
     # toes flat exactly while their tip is planted, so its truth is the tip's (the gait's own ball site,
     # on the foot segment, leaves the floor with the heel)
     assert all(m.skeleton.joint_names[p.joint].startswith("toe") for p in pts if p.role == "ball")
@@ -268,7 +268,7 @@ def test_contact_detection_finds_the_synthetic_truth(walk):
 
 
 def _points(skeleton):
-    from retarget.contacts import foot_points
+    from retarget.foot_points import foot_points
     from retarget.motion_transfer.mapping import label_joints
 
     return foot_points(skeleton, label_joints(skeleton), load_rig("human").sites)

@@ -27,17 +27,8 @@ import numpy as np
 from mocap.errors import SpecificationError
 from mocap.kinematics import attached_point_positions, rest_pose
 from mocap.skeleton import Skeleton
-from retarget.contacts import (
-    REFERENCE_LEG_LENGTH,
-    ContactOptions,
-    ContactPoint,
-    contact_phases,
-    detect_contacts,
-    foot_points,
-    is_standing,
-    leg_length,
-    point_speeds,
-)
+from retarget.contacts import REFERENCE_LEG_LENGTH, ContactOptions, contact_phases, detect_contacts, point_speeds
+from retarget.foot_points import ContactPoint, foot_points, is_standing, leg_length
 from retarget.motion_transfer.mapping import JointMapping
 from retarget.motion_transfer.rest_alignment import (
     RestAlignment,

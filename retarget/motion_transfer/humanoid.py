@@ -53,11 +53,8 @@ from mocap.motion import Motion
 from mocap.rigs import RIG_NAMES, Rig, load_rig
 from mocap.skeleton import Skeleton
 from retarget import metrics as mm
-from retarget.contacts import (
-    REFERENCE_LEG_LENGTH,
-    ContactPoint,
-    leg_length,
-)
+from retarget.contacts import REFERENCE_LEG_LENGTH
+from retarget.foot_points import ContactPoint, leg_length
 from retarget.ik.point_ik import (
     PointIK,
     correction_weights,

@@ -33,7 +33,7 @@ import numpy as np
 
 from mocap.kinematics import rest_pose
 from mocap.skeleton import Skeleton
-from retarget.contacts import is_standing
+from retarget.foot_points import is_standing
 from retarget.motion_transfer.mapping import JointMapping
 
 __all__ = [
