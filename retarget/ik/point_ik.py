@@ -167,12 +167,15 @@ class PointIK:
         dp = np.zeros(n) if delta_prev is None else np.asarray(delta_prev, float)
         targets = np.asarray(targets, float).reshape(self.n_points, 3)
         w_target = _axis_weights(w_target, self.n_points)
-        x_ref = self.positions(q_ref)
-        z = x_ref[:, 2]
-        # ndarray methods, not np.all: this runs for every frame, and numpy's wrappers cost more than the test
-        meets = bool((z >= z_lower - tol).all() and (z <= z_upper + tol).all()
-                     and ((w_target * (x_ref - targets) ** 2).sum(axis=1) < 1e-12).all()
-                     and (np.abs(dp) < 1e-12).all())
+        # ndarray methods, not np.all: this runs for every frame, and numpy's wrappers cost more than the
+        # test. The correction carried over first: where there is one it must fade, so the frame is
+        # solved whatever the points do, and their positions need not be evaluated
+        meets = bool((np.abs(dp) < 1e-12).all())
+        if meets:
+            x_ref = self.positions(q_ref)
+            z = x_ref[:, 2]
+            meets = bool((z >= z_lower - tol).all() and (z <= z_upper + tol).all()
+                         and ((w_target * (x_ref - targets) ** 2).sum(axis=1) < 1e-12).all())
         if meets:
             return IKFrameResult(q_ref.copy(), True, 0, False)
         # minimum/maximum rather than np.clip: its wrapper costs more than the clip on these sizes
