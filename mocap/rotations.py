@@ -17,6 +17,8 @@ __all__ = [
     "matrix_from_axes_angles",
     "matrix_from_axis_angle",
     "matrix_from_euler",
+    "nearest_rotations",
+    "rotation_angle_between",
     "rotation_angle_from_matrix",
     "rotation_vector_from_matrix",
     "skew",
@@ -72,6 +74,28 @@ def rotation_angle_from_matrix(R: np.ndarray) -> np.ndarray:
     R = np.asarray(R, dtype=float)
     v = 0.5 * np.stack([R[..., 2, 1] - R[..., 1, 2], R[..., 0, 2] - R[..., 2, 0], R[..., 1, 0] - R[..., 0, 1]], axis=-1)
     return np.arctan2(np.linalg.norm(v, axis=-1), 0.5 * (np.trace(R, axis1=-2, axis2=-1) - 1.0))
+
+
+def nearest_rotations(R: np.ndarray) -> np.ndarray:
+    """The proper rotations nearest ``R (..., 3, 3)`` (Frobenius norm): ``U Vᵀ`` of the SVD ``R = U S Vᵀ``,
+    for matrices within rounding of a rotation (``det R > 0``; a file's 9 decimals leave ~1e-9)."""
+    U, _, Vt = np.linalg.svd(np.asarray(R, dtype=float))
+    return U @ Vt
+
+
+def rotation_angle_between(A: np.ndarray, B: np.ndarray) -> np.ndarray:
+    """Angles ``(F,)`` (radians, ``[0, π]``) of the rotations ``A Bᵀ`` for ``A, B (F, 3, 3)``: how far
+    ``A`` is from ``B``, as :func:`rotation_angle_from_matrix` of the product, without forming it
+    (numpy's stacked 3×3 products cost three times the nine row-by-row dot products used here)."""
+    A = np.asarray(A, dtype=float)
+    B = np.asarray(B, dtype=float)
+
+    def entry(i: int, j: int) -> np.ndarray:  # (A Bᵀ)_ij = row i of A · row j of B
+        return A[:, i, 0] * B[:, j, 0] + A[:, i, 1] * B[:, j, 1] + A[:, i, 2] * B[:, j, 2]
+
+    vx, vy, vz = entry(2, 1) - entry(1, 2), entry(0, 2) - entry(2, 0), entry(1, 0) - entry(0, 1)
+    trace = (A * B).sum(axis=(1, 2))
+    return np.arctan2(0.5 * np.sqrt(vx * vx + vy * vy + vz * vz), 0.5 * (trace - 1.0))
 
 
 def rotation_vector_from_matrix(R: np.ndarray) -> np.ndarray:

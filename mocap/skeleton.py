@@ -17,11 +17,17 @@ import numpy.typing as npt
 
 from mocap.arrays import frozen_array
 from mocap.errors import SpecificationError
+from mocap.rotations import nearest_rotations
 
 __all__ = ["ROTATION", "TRANSLATION", "Dof", "Skeleton"]
 
 ROTATION = "rotation"
 TRANSLATION = "translation"
+
+#: Rest rotations further than this from orthonormal (max |RᵀR − I|; a rig file's 9 decimals leave ~1e-9)
+#: are stored as the nearest rotations: the analytic angle extraction of the transfer is then exact,
+#: instead of refining every frame of every joint below them by Gauss–Newton to remove 1e-9 rad.
+_ORTHONORMAL = 1e-14
 
 
 @dataclass(frozen=True)
@@ -157,6 +163,8 @@ class Skeleton:
             err = np.abs(np.einsum("jab,jac->jbc", rest, rest) - np.eye(3)).max(initial=0.0)
             if err > 1e-6 or np.any(np.linalg.det(rest) < 0):
                 raise SpecificationError("rest_rotations must be proper rotation matrices")
+            if err > _ORTHONORMAL:
+                rest = nearest_rotations(rest)
         joint_dofs = tuple(tuple(d) for d in self.joint_dofs)
         if len(joint_dofs) != n:
             raise SpecificationError(f"joint_dofs has {len(joint_dofs)} entries for {n} joints")

@@ -158,3 +158,23 @@ def test_game_rig_is_y_up_centimetres_converted_on_load():
     P = forward_kinematics(rig.skeleton, rig.skeleton.zero_pose())[0, :, :3, 3]
     head_top = P[rig.skeleton.joint_index("HeadTop_End")]
     np.testing.assert_allclose(head_top[2], 1.84, atol=1e-6)  # 184 cm up the Y axis becomes 1.84 m up Z
+
+
+def test_rest_rotations_rounded_in_a_file_are_stored_as_rotations():
+    """A rig file's 9 decimals leave rest rotations ~1e-9 from orthonormal: the skeleton keeps the
+    nearest rotations (exact to rounding, within 1e-8 of what was given), and leaves exact ones as given."""
+    from scipy.spatial.transform import Rotation
+
+    exact = Rotation.from_rotvec([[0.3, -0.2, 0.9], [0.0, 0.0, 0.0], [1.0, 2.0, -0.5]]).as_matrix()
+    rounded = np.round(exact, 9)
+    assert np.abs(np.swapaxes(rounded, 1, 2) @ rounded - np.eye(3)).max() > 1e-10  # what a file gives
+    dofs = ((Dof("a", "rotation", (0, 0, 1)),), (), ())
+    sk = Skeleton(("a", "b", "c"), [-1, 0, 1], np.zeros((3, 3)), rounded, dofs)
+    R = sk.rest_rotations
+    assert np.abs(np.swapaxes(R, 1, 2) @ R - np.eye(3)).max() < 1e-14
+    assert np.abs(R - rounded).max() < 1e-8 and np.abs(R - exact).max() < 1e-8
+    assert np.all(np.linalg.det(R) > 0)
+    kept = Skeleton(("a", "b", "c"), [-1, 0, 1], np.zeros((3, 3)), R, dofs)
+    assert np.array_equal(kept.rest_rotations, R)  # already rotations: stored bit for bit
+    game = load_rig("game").skeleton.rest_rotations  # its file's rotations have 9 decimals
+    assert np.abs(np.swapaxes(game, 1, 2) @ game - np.eye(3)).max() < 1e-14

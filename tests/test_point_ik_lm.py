@@ -68,3 +68,16 @@ def test_rotation_vector_and_angle_match_scipy_at_every_angle():
     ok = np.linalg.norm(ref, axis=1) < 3.0
     assert np.abs(mine[ok] - ref[ok]).max() < 1e-12
     assert np.abs(rotation_angle_from_matrix(R) - np.linalg.norm(ref, axis=1)).max() < 1e-7
+
+
+def test_rotation_angle_between_is_the_angle_of_the_product():
+    from mocap.rotations import rotation_angle_between
+
+    A = Rotation.random(300, random_state=4).as_matrix()
+    B = Rotation.random(300, random_state=5).as_matrix()
+    B[:3] = A[:3]  # the same rotation: angle 0
+    B[3:6] = A[3:6] @ Rotation.from_rotvec([[1e-9, 0, 0], [0, 2e-7, 0], [0, 0, np.pi - 1e-6]]).as_matrix()
+    ref = np.linalg.norm(Rotation.from_matrix(A @ np.swapaxes(B, 1, 2)).as_rotvec(), axis=1)
+    got = rotation_angle_between(A, B)
+    assert np.abs(got - ref).max() < 1e-12
+    assert np.all(got[:3] < 1e-15) and abs(got[3] - 1e-9) < 1e-15 and abs(got[5] - (np.pi - 1e-6)) < 1e-9

@@ -23,6 +23,7 @@ import numpy as np
 from mocap.rotations import (
     matrix_and_moving_axes,
     matrix_from_axes_angles,
+    rotation_angle_between,
     rotation_vector_from_matrix,
     tait_bryan_angles,
     wrap_angle,
@@ -187,8 +188,8 @@ def _continuous_choice(C: np.ndarray, ok: np.ndarray, preferred: int | None = No
 
 
 def _cost(axes: np.ndarray, q: np.ndarray, R_des: np.ndarray) -> np.ndarray:
-    R = rotation_from_dofs(axes, q)
-    return np.linalg.norm(rotation_vector_from_matrix(R @ np.swapaxes(R_des, -1, -2)), axis=1)
+    """Angle ``(F,)`` radians between the rotation of ``q`` and ``R_des``."""
+    return rotation_angle_between(rotation_from_dofs(axes, q), R_des)
 
 
 def _refine(axes: np.ndarray, R_des: np.ndarray, q: np.ndarray, lower: np.ndarray, upper: np.ndarray,
