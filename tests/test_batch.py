@@ -115,3 +115,46 @@ def test_manifest_and_unknown_step_errors(tmp_path):
     assert [j.name for j in jobs] == ["first"] and jobs[0].target == "humanoid_robot"
     assert main(["batch", str(manifest), "-o", str(tmp_path / "o"), "--steps", "fit,dance"]) == 2
     assert main(["batch", str(tmp_path / "nothing*.c3d"), "-o", str(tmp_path / "o")]) == 2
+
+
+_FAULTS = """
+import resource, sys
+import numpy as np
+from retarget.pipeline.malloc_thresholds import reuse_large_blocks
+
+def faults():  # minor page faults of 50 fresh 1 MiB arrays, after one has been freed
+    a = np.ones(1 << 17)
+    del a
+    f0 = resource.getrusage(resource.RUSAGE_SELF).ru_minflt
+    for _ in range(50):
+        a = np.ones(1 << 17)
+        del a
+    return resource.getrusage(resource.RUSAGE_SELF).ru_minflt - f0
+
+before = faults()
+if sys.argv[1] == "run_clip":  # a clip that fails at once (no such capture) still sets the thresholds
+    from retarget.pipeline.batch import ClipJob, run_clip
+    assert run_clip(ClipJob("x", sys.argv[2] + "/missing.c3d", sys.argv[2] + "/x")).state == "failed"
+    applied = not reuse_large_blocks()  # already done by run_clip
+else:
+    applied = reuse_large_blocks()
+print(before, applied, faults(), reuse_large_blocks())
+"""
+
+
+@pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc thresholds (Linux)")
+@pytest.mark.parametrize("via", ["direct", "run_clip"])
+def test_a_worker_started_with_fixed_malloc_thresholds_reuses_large_blocks_again(via, tmp_path):
+    """Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also freezes glibc's mmap
+    threshold at 128 KiB: every 1 MiB numpy array is then a fresh mmap, faulted in page by page (256
+    faults each). After reuse_large_blocks (run_clip calls it) the freed block is reused: no faults.
+    Without the variable glibc adapts by itself (the heap grows once) and nothing is changed."""
+    root = str(Path(__file__).resolve().parents[1])
+    env = dict(os.environ, PYTHONPATH=root, MALLOC_TRIM_THRESHOLD_="65536")
+    before, applied, after, again = subprocess.run([sys.executable, "-c", _FAULTS, via, str(tmp_path)], env=env,
+                                                   capture_output=True, text=True, check=True).stdout.split()
+    assert int(before) > 50 * 200 and applied == "True" and int(after) < 50 and again == "False"
+    env.pop("MALLOC_TRIM_THRESHOLD_")
+    before, _, after, again = subprocess.run([sys.executable, "-c", _FAULTS, "direct", str(tmp_path)], env=env,
+                                             capture_output=True, text=True, check=True).stdout.split()
+    assert int(before) <= 300 and int(after) < 50 and again == "False"  # one array's pages, once

@@ -39,6 +39,7 @@ from mocap.atomic import TEMP_PREFIX, atomic_write_text, write_failure_text
 from mocap.errors import FormatError, MocapError, SpecificationError
 from render.frame_buffers import remove_stale_segments
 from retarget.pipeline.batch_summary import BatchSummary, ClipStatus, write_summary
+from retarget.pipeline.malloc_thresholds import reuse_large_blocks
 from retarget.pipeline.stages import process_clip
 
 __all__ = [
@@ -202,8 +203,11 @@ def run_clip(job: ClipJob) -> ClipStatus:
 
     A clip runs on one core with one BLAS thread: a batch gets its parallelism from clips, and
     OpenBLAS's extra threads gave a clip no speed (0.91 s a clip either way) while spinning for
-    ~20 % more CPU, taken from the other workers.
+    ~20 % more CPU, taken from the other workers. In a worker started with glibc's malloc thresholds
+    fixed (Dask's nanny does), large blocks are made reusable again first
+    (:mod:`retarget.pipeline.malloc_thresholds`).
     """
+    reuse_large_blocks()
     with threadpool_limits(limits=1, user_api="blas"):
         return _run_clip(job)
 
