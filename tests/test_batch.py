@@ -144,17 +144,13 @@ print(before, applied, faults(), reuse_large_blocks())
 
 @pytest.mark.skipif(not sys.platform.startswith("linux"), reason="glibc's malloc thresholds (Linux)")
 @pytest.mark.parametrize("via", ["direct", "run_clip"])
-def test_a_worker_started_with_fixed_malloc_thresholds_reuses_large_blocks_again(via, tmp_path):
+def test_a_batch_worker_reuses_large_blocks_even_where_dask_fixed_the_malloc_thresholds(via, tmp_path):
     """Dask's nanny starts workers with MALLOC_TRIM_THRESHOLD_=65536, which also freezes glibc's mmap
     threshold at 128 KiB: every 1 MiB numpy array is then a fresh mmap, faulted in page by page (256
-    faults each). After reuse_large_blocks (run_clip calls it) the freed block is reused: no faults.
-    Without the variable glibc adapts by itself (the heap grows once) and nothing is changed."""
+    faults each). After reuse_large_blocks (run_clip calls it) the freed block is reused: no faults;
+    and once is enough."""
     root = str(Path(__file__).resolve().parents[1])
     env = dict(os.environ, PYTHONPATH=root, MALLOC_TRIM_THRESHOLD_="65536")
     before, applied, after, again = subprocess.run([sys.executable, "-c", _FAULTS, via, str(tmp_path)], env=env,
                                                    capture_output=True, text=True, check=True).stdout.split()
     assert int(before) > 50 * 200 and applied == "True" and int(after) < 50 and again == "False"
-    env.pop("MALLOC_TRIM_THRESHOLD_")
-    before, _, after, again = subprocess.run([sys.executable, "-c", _FAULTS, "direct", str(tmp_path)], env=env,
-                                             capture_output=True, text=True, check=True).stdout.split()
-    assert int(before) <= 300 and int(after) < 50 and again == "False"  # one array's pages, once

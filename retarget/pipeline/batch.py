@@ -203,9 +203,9 @@ def run_clip(job: ClipJob) -> ClipStatus:
 
     A clip runs on one core with one BLAS thread: a batch gets its parallelism from clips, and
     OpenBLAS's extra threads gave a clip no speed (0.91 s a clip either way) while spinning for
-    ~20 % more CPU, taken from the other workers. In a worker started with glibc's malloc thresholds
-    fixed (Dask's nanny does), large blocks are made reusable again first
-    (:mod:`retarget.pipeline.malloc_thresholds`).
+    ~20 % more CPU, taken from the other workers. glibc's malloc keeps large freed blocks for reuse
+    (:mod:`retarget.pipeline.malloc_thresholds`; Dask's nanny starts its workers with thresholds
+    that hand every one back to the kernel).
     """
     reuse_large_blocks()
     with threadpool_limits(limits=1, user_api="blas"):
