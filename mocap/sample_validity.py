@@ -124,20 +124,34 @@ def _far(p: np.ndarray, valid: np.ndarray, *, far_min: float, far_mads: float) -
 
 
 def _spikes(p: np.ndarray, valid: np.ndarray, *, far_min: float, half: int) -> np.ndarray:
-    """(F, M) True where a sample is ``far_min`` away from the median of its ±``half`` neighbours in time."""
-    F = p.shape[0]
+    """(F, M) True where a sample is ``far_min`` away from the median of its ±``half`` neighbours in time.
+
+    The median lies in the neighbours' bounding box, per axis, so a sample whose farthest corner of
+    that box (its own sample included: a bigger box, a looser bound) is within ``far_min`` cannot be
+    one; the medians (a sort of every window, most of ``retarget info``'s own time) are taken only
+    for the others.
+    """
+    F, M = valid.shape
+    out = np.zeros((F, M), dtype=bool)
     if F < 3:
-        return np.zeros(valid.shape, dtype=bool)
+        return out
     q = np.where(valid[..., None], p, np.nan)
     pad = np.pad(q, ((half, half), (0, 0), (0, 0)), constant_values=np.nan)
-    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1, axis=0).copy()  # (F, M, 3, 2h+1)
+    view = np.lib.stride_tricks.sliding_window_view(pad, 2 * half + 1, axis=0)  # (F, M, 3, 2h+1), no copy
+    with np.errstate(all="ignore"):
+        reach = np.maximum(np.abs(q - np.fmin.reduce(view, axis=-1)), np.abs(q - np.fmax.reduce(view, axis=-1)))
+        maybe = valid & (np.sqrt(np.sum(reach ** 2, axis=-1)) > far_min)  # NaN (missing) compares False
+    f, m = np.nonzero(maybe)
+    if f.size == 0:
+        return out
+    win = view[f, m].copy()  # (K, 3, 2h+1)
     win[..., half] = np.nan  # the sample itself is not its own neighbour
-    n_ok = np.isfinite(win[:, :, 0, :]).sum(axis=-1)  # (F, M)
+    n_ok = np.isfinite(win[:, 0, :]).sum(axis=-1)
     with np.errstate(all="ignore"), warnings.catch_warnings():
         warnings.simplefilter("ignore", RuntimeWarning)
-        med = nanmedian(win, axis=-1)  # (F, M, 3)
-        jump = np.linalg.norm(q - med, axis=-1)
-    return valid & (n_ok >= 2) & (jump > far_min)
+        jump = np.linalg.norm(q[f, m] - nanmedian(win, axis=-1), axis=-1)
+    out[f, m] = (n_ok >= 2) & (jump > far_min)
+    return out
 
 
 def detect_invalid_samples(positions: np.ndarray, *, names: tuple[str, ...] | None = None, rate: float | None = None,

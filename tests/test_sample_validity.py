@@ -198,3 +198,28 @@ def test_markerset_with_subject_keeps_the_calibrated_offsets(tmp_path, capsys, s
     assert "the calibrated offsets of 49 marker(s) are kept" in capsys.readouterr().out
     rms = json.loads((tmp_path / "with.json").read_text())["summary"]["marker_rms_mm_mean"]
     assert abs(rms - alone) < 1e-3 and rms < 15.0, (rms, alone)
+
+
+def test_spikes_equal_the_median_of_every_window():
+    """The spike test takes medians only where the neighbours' bounding box allows a spike; on a
+    walk with far samples, gaps and a marker missing around them it finds exactly what the median of
+    every window finds (written out sample by sample here)."""
+    from mocap.sample_validity import _spikes
+
+    rng = np.random.default_rng(7)
+    F, M, half, far_min = 300, 6, 3, 0.5
+    p = np.cumsum(rng.normal(scale=0.01, size=(F, M, 3)), axis=0)
+    valid = rng.random((F, M)) > 0.1
+    for f, m in zip(rng.integers(0, F, 25), rng.integers(0, M, 25), strict=True):
+        p[f, m] += rng.normal(size=3) * rng.choice([0.3, 0.6, 2.0])  # below, near and far over far_min
+    p[100:104, 2] += 5.0  # a run of far samples: each has far neighbours
+    valid[50:60, 4] = False
+    valid[52, 4] = True  # a lone sample among gaps: fewer than two neighbours
+    want = np.zeros((F, M), dtype=bool)
+    for f in range(F):
+        for m in range(M):
+            nb = [k for k in range(max(0, f - half), min(F, f + half + 1)) if k != f and valid[k, m]]
+            if valid[f, m] and len(nb) >= 2:
+                want[f, m] = np.linalg.norm(p[f, m] - np.median(p[nb, m], axis=0)) > far_min
+    assert want.sum() >= 10
+    assert np.array_equal(_spikes(p, valid, far_min=far_min, half=half), want)
