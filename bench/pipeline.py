@@ -11,7 +11,9 @@ The load average is printed with the figures: the machine is shared.
 With ``--baseline DIR`` (a checkout of an earlier revision, e.g. ``git worktree add /tmp/base REV``)
 every stage also runs with that revision's code on the same input files, right after this
 checkout's, so that the two are compared side by side in one run; "inside" figures (the command's
-own time, from its report) are printed where the report gives them.
+own time, from its report) are printed where the report gives them. Both checkouts are
+byte-compiled first, as an installed package is (a tree without bytecode caches, under
+``PYTHONDONTWRITEBYTECODE``, compiled its sources in every command: ~0.1 s of each wall time).
 
 Usage: python bench/pipeline.py [--size 1280x720] [--skip-render] [--baseline DIR]; the last line is JSON.
 """
@@ -19,6 +21,7 @@ Usage: python bench/pipeline.py [--size 1280x720] [--skip-render] [--baseline DI
 from __future__ import annotations
 
 import argparse
+import compileall
 import json
 import os
 import subprocess
@@ -52,6 +55,11 @@ def main() -> None:
     ap.add_argument("--skip-render", action="store_true")
     ap.add_argument("--baseline", type=Path, help="a checkout of an earlier revision to run beside this one")
     a = ap.parse_args()
+    # both checkouts byte-compiled first, as an installed package is: with PYTHONDONTWRITEBYTECODE set
+    # (as on the benchmark machine) a tree without caches compiles its sources in every command
+    for code in [ROOT] + ([a.baseline] if a.baseline else []):
+        for package in ("mocap", "retarget", "render"):
+            compileall.compile_dir(str(Path(code) / package), quiet=1)
     with tempfile.TemporaryDirectory(prefix="bench-pipeline-") as tmp:
         d = Path(tmp)
         run(["synth", "rom.c3d", "--motion", "rom", "--seconds", "20", "--rate", "60", "--subject-scale", "0.1",
