@@ -193,22 +193,19 @@ def _floor_scores(p: np.ndarray, rate: float | None) -> dict[str, float]:
         return dict.fromkeys(UP_AXES, 0.5)
     with _quiet():
         travel = float(np.nanmax(np.ptp(nanmedian(q, axis=1), axis=0)))  # how far the figure moves
-    for u in UP_AXES:
-        h = q @ _AXIS_VECTORS[u]  # (F, M), NaN where missing
+    rows = np.arange(q.shape[0])
+    for u in ("Z", "Y", "X"):  # each axis and its opposite: the lowest marker along -u is the highest along u
+        h = q @ _AXIS_VECTORS[u]  # (F, M), NaN where missing; `enough` leaves every row a finite value
+        ends = (np.argmin(np.where(np.isnan(h), np.inf, h), axis=1), np.argmax(np.where(np.isnan(h), -np.inf, h), axis=1))
         with _quiet():
-            low_idx = np.nanargmin(np.where(np.isnan(h), np.inf, h), axis=1)
-            high_idx = np.nanargmax(np.where(np.isnan(h), -np.inf, h), axis=1)
-        rows = np.arange(h.shape[0])
-        low = q[rows, low_idx]
-        high = q[rows, high_idx]
-        with _quiet():
-            spread = float(np.nanstd(h[rows, low_idx]))
-            v_low = float(nanmedian(np.linalg.norm(np.diff(low, axis=0), axis=1)))
-            v_high = float(nanmedian(np.linalg.norm(np.diff(high, axis=0), axis=1)))
-        still = v_high / (v_high + v_low) if (v_high + v_low) > 0 else 0.5
-        flat = 1.0 / (1.0 + spread / max(0.05 * travel, 1e-12)) if travel > 0 else 0.5
-        out[u] = 0.5 * still + 0.5 * flat
-    return out
+            spread = [float(np.nanstd(h[rows, i])) for i in ends]
+            speed = [float(nanmedian(np.linalg.norm(np.diff(q[rows, i], axis=0), axis=1))) for i in ends]
+        for sign, (lo, hi) in (("", (0, 1)), ("-", (1, 0))):
+            v_low, v_high = speed[lo], speed[hi]
+            still = v_high / (v_high + v_low) if (v_high + v_low) > 0 else 0.5
+            flat = 1.0 / (1.0 + spread[lo] / max(0.05 * travel, 1e-12)) if travel > 0 else 0.5
+            out[sign + u] = 0.5 * still + 0.5 * flat
+    return {u: out[u] for u in UP_AXES}
 
 
 def _guess_capture_frame(positions_file: np.ndarray, names: Sequence[str] = (), *, rate: float | None = None,
