@@ -90,7 +90,8 @@ class Skeleton:
         Origin of each joint in its parent's frame (for a root: in the world).
     rest_rotations : array (J, 3, 3) or None
         Orientation of each joint's frame in its parent's frame at rest (identity if None; the
-        attribute is always the array).
+        attribute is always the array). Proper rotations within 1e-6; rounded ones (a file's
+        decimals) are stored as the nearest exact rotations.
     joint_dofs : sequence (length J) of sequences of :class:`Dof`
         Each joint's degrees of freedom in the order they are applied.
     name : str
