@@ -32,6 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.kinematics import rest_pose
+from mocap.rotations import matrix_from_axis_angle
 from mocap.skeleton import Skeleton
 from retarget.foot_points import is_standing
 from retarget.motion_transfer.mapping import JointMapping
@@ -84,11 +85,10 @@ def positions_from_orientations(skeleton: Skeleton, world_R: np.ndarray) -> np.n
 
 
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """The smallest rotation ``R (3, 3)`` with ``R @ â = b̂`` (a half turn about a normal if opposite)."""
-    # scipy is imported on use: scipy.spatial costs ~0.5 s of the start-up of every command that
-    # imports the transfer (fit and calibrate do, through the pipeline)
-    from scipy.spatial.transform import Rotation
+    """The smallest rotation ``R (3, 3)`` with ``R @ â = b̂`` (a half turn about a normal if opposite).
 
+    Rodrigues' formula (:func:`mocap.rotations.matrix_from_axis_angle`), not scipy's ``Rotation``,
+    whose ``spatial`` package cost ~0.4 s of every ``retarget transfer``'s start-up."""
     a = np.asarray(a, float) / np.linalg.norm(a)
     b = np.asarray(b, float) / np.linalg.norm(b)
     axis = np.cross(a, b)
@@ -99,8 +99,8 @@ def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
         normal = np.cross(a, [1.0, 0.0, 0.0])
         if np.linalg.norm(normal) < 1e-6:
             normal = np.cross(a, [0.0, 1.0, 0.0])
-        return Rotation.from_rotvec(np.pi * normal / np.linalg.norm(normal)).as_matrix()
-    return Rotation.from_rotvec(axis / s * np.arctan2(s, c)).as_matrix()
+        return matrix_from_axis_angle(normal / np.linalg.norm(normal), np.pi)
+    return matrix_from_axis_angle(axis / s, np.arctan2(s, c))
 
 
 def _frame(primary: np.ndarray, secondary: np.ndarray) -> np.ndarray | None:
