@@ -87,3 +87,20 @@ def test_unknown_curves_option_is_refused():
     sk, rate = _hinge()
     with pytest.raises(SpecificationError, match="readers, keys"):
         gltf_document(Motion(sk, np.zeros((3, 1)), rate), curves="blender")
+
+
+def test_play_channel_cubic_is_scipys_clamped_spline():
+    """The cubic a reader plays is the clamped C² spline: equal to scipy's CubicSpline, which
+    play_channel no longer imports (its own slopes and Hermite pieces)."""
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(1)
+    for _ in range(20):
+        k, F, rate = int(rng.integers(3, 30)), 200, 120.0
+        fr = np.sort(rng.choice(np.arange(1, F), size=k - 1, replace=False))
+        fr = np.concatenate([[0], fr])
+        v = rng.normal(size=(k, 4))
+        got = play_channel(fr, v, F, rate=rate, cubic=True, rotation=False)
+        t, tk = np.arange(F) / rate, fr / rate
+        want = CubicSpline(tk, v, axis=0, bc_type="clamped")(np.clip(t, tk[0], tk[-1]))
+        assert np.abs(got - want).max() < 1e-10

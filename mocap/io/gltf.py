@@ -42,7 +42,7 @@ from mocap.io.gltf_curves import (
 )
 from mocap.keyframes import Keyframes
 from mocap.motion import Motion
-from mocap.quaternions import quaternion_multiply
+from mocap.quaternions import quaternion_from_matrix, quaternion_multiply
 from mocap.skeleton import ROTATION
 from mocap.units import YUP_FROM_ZUP
 
@@ -60,12 +60,6 @@ _USHORT = 5123
 _UINT = 5125
 _ARRAY_BUFFER = 34962
 _ELEMENT_ARRAY_BUFFER = 34963
-
-
-def _quat_from_matrix(R: np.ndarray) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    return Rotation.from_matrix(R).as_quat()  # (x, y, z, w)
 
 
 def node_layout(skeleton) -> list[dict]:
@@ -222,7 +216,7 @@ def _scene_nodes(sk, nodes: list[dict], rest_quat: np.ndarray, root_R: np.ndarra
     with several rotation channels start at identity."""
     import pygltflib as g
 
-    gnodes = [g.Node(name=ROOT_NODE_NAME, rotation=[float(v) for v in _quat_from_matrix(root_R)], children=[])]
+    gnodes = [g.Node(name=ROOT_NODE_NAME, rotation=[float(v) for v in quaternion_from_matrix(root_R)], children=[])]
     for n, nd in enumerate(nodes):
         j = nd["joint"]
         node = g.Node(name=nd["name"], children=[])
@@ -298,7 +292,7 @@ def gltf_document(obj: Keyframes | Motion, *, mesh: bool = True, name: str | Non
     cubic = keys.interpolation == "cubic"
     if cubic and tangents is None:
         raise SpecificationError("cubic keys without tangents cannot be written as CUBICSPLINE")
-    rest_quat = _quat_from_matrix(np.array(sk.rest_rotations))  # (J, 4)
+    rest_quat = quaternion_from_matrix(np.array(sk.rest_rotations))  # (J, 4)
 
     gnodes = _scene_nodes(sk, nodes, rest_quat, root_R)
 
