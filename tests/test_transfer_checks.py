@@ -391,3 +391,27 @@ def test_place_root_transforms_equal_forward_kinematics(rig):
         np.testing.assert_allclose(T, forward_kinematics(sk, q2), rtol=0, atol=1e-12)
         q3, T3 = place_root(sk, q, joint, target)
         np.testing.assert_array_equal(q3, q2)
+
+
+def test_rest_alignment_rotations_equal_scipys():
+    """rotation_between and the chain slerp are written with the project's Rodrigues and log maps
+    (the transfer itself no longer imports scipy.spatial, ~0.4 s): the same rotations as scipy's."""
+    from scipy.spatial.transform import Rotation
+
+    from retarget.motion_transfer.rest_alignment import ChainJoint, interpolate_chain_rotations, rotation_between
+
+    rng = np.random.default_rng(5)
+    for a, b in [*rng.normal(size=(50, 2, 3)), ([1.0, 0, 0], [-1.0, 0, 0]), ([0, 2.0, 0], [0, 3.0, 0])]:
+        R = rotation_between(a, b)
+        an, bn = np.asarray(a) / np.linalg.norm(a), np.asarray(b) / np.linalg.norm(b)
+        assert np.abs(R @ an - bn).max() < 1e-12 and abs(np.linalg.det(R) - 1) < 1e-12
+        ax = np.cross(an, bn)
+        if np.linalg.norm(ax) > 1e-9:  # the smallest rotation: about the normal, by the angle between
+            ref = Rotation.from_rotvec(ax / np.linalg.norm(ax) * np.arctan2(np.linalg.norm(ax), an @ bn))
+            assert np.abs(R - ref.as_matrix()).max() < 1e-12
+    G = Rotation.random(400, random_state=3).as_matrix().reshape(100, 4, 3, 3)
+    G[:5, 2] = G[:5, 1]  # equal neighbours: no rotation between them
+    got = interpolate_chain_rotations(G, ChainJoint(0, np.array([1, 2, 3]), np.array([0.1, 0.5, 0.9]), 0.3))
+    Ra, Rb = Rotation.from_matrix(G[:, 1]), Rotation.from_matrix(G[:, 2])
+    want = (Ra * Rotation.from_rotvec(0.5 * (Ra.inv() * Rb).as_rotvec())).as_matrix()
+    assert np.abs(got - want).max() < 1e-12

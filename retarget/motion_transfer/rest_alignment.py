@@ -32,7 +32,7 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.kinematics import rest_pose
-from mocap.rotations import matrix_from_axis_angle
+from mocap.rotations import matrix_from_axis_angle, rotation_vector_from_matrix
 from mocap.skeleton import Skeleton
 from retarget.foot_points import is_standing
 from retarget.motion_transfer.mapping import JointMapping
@@ -87,8 +87,9 @@ def positions_from_orientations(skeleton: Skeleton, world_R: np.ndarray) -> np.n
 def rotation_between(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """The smallest rotation ``R (3, 3)`` with ``R @ â = b̂`` (a half turn about a normal if opposite).
 
-    Rodrigues' formula (:func:`mocap.rotations.matrix_from_axis_angle`), not scipy's ``Rotation``,
-    whose ``spatial`` package cost ~0.4 s of every ``retarget transfer``'s start-up."""
+    Rodrigues' formula (:func:`mocap.rotations.matrix_from_axis_angle`), not scipy's ``Rotation``:
+    ``scipy.spatial`` costs ~0.4 s to import, which the transfer itself then does not need (writing
+    a BVH still does, for its Euler angles)."""
     a = np.asarray(a, float) / np.linalg.norm(a)
     b = np.asarray(b, float) / np.linalg.norm(b)
     axis = np.cross(a, b)
@@ -273,14 +274,13 @@ def interpolate_chain_rotations(G: np.ndarray, chain: ChainJoint) -> np.ndarray:
         return G[:, owners[0]].copy()
     if u >= keys[-1]:
         return G[:, owners[-1]].copy()
-    from scipy.spatial.transform import Rotation  # on use, as in rotation_between
-
     i = int(np.searchsorted(keys, u) - 1)
     w = (u - keys[i]) / max(keys[i + 1] - keys[i], 1e-12)
-    Ra = Rotation.from_matrix(G[:, owners[i]])
-    Rb = Rotation.from_matrix(G[:, owners[i + 1]])
-    delta = (Ra.inv() * Rb).as_rotvec()
-    return (Ra * Rotation.from_rotvec(w * delta)).as_matrix()
+    Ra, Rb = G[:, owners[i]], G[:, owners[i + 1]]
+    delta = rotation_vector_from_matrix(np.swapaxes(Ra, -1, -2) @ Rb)  # log(Raᵀ Rb), (F, 3)
+    angle = np.linalg.norm(delta, axis=1)
+    axis = np.where(angle[:, None] > 0, delta / np.where(angle > 0, angle, 1.0)[:, None], [1.0, 0.0, 0.0])
+    return Ra @ matrix_from_axis_angle(axis, w * angle)
 
 
 def standing_frame(skeleton: Skeleton, labels: dict, world_T: np.ndarray | None) -> tuple | None:
