@@ -33,7 +33,8 @@ import numpy as np
 from mocap.channels import Channels, Tangents, channel_layout, channels_from_q
 from mocap.keyframes import Keyframes
 
-__all__ = ["clamped_slopes", "hemisphere_signs", "secant_tangents", "spline_derivatives", "spline_tangents"]
+__all__ = ["clamped_slopes", "hemisphere_signs", "hermite_at", "hermite_rows", "secant_tangents", "spline_derivatives",
+           "spline_tangents"]
 
 
 def hemisphere_signs(quats: np.ndarray) -> np.ndarray:
@@ -105,6 +106,21 @@ def clamped_slopes(t: np.ndarray, y: np.ndarray, start: np.ndarray | None = None
     for k in range(n - 2, -1, -1):
         m[:, k + 1] = d[:, k] - c[:, k, None] * m[:, k + 2]
     return m
+
+
+def hermite_at(t: np.ndarray, y: np.ndarray, m: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    """The cubic Hermite through knots ``t (K,)``, values ``y (K, C)``, slopes ``m (K, C)`` at ``tq (N,)``."""
+    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
+    return hermite_rows(t[i], t[i + 1], y[i], y[i + 1], m[i], m[i + 1], tq)
+
+
+def hermite_rows(t0: np.ndarray, t1: np.ndarray, y0: np.ndarray, y1: np.ndarray, m0: np.ndarray,
+                  m1: np.ndarray, tq: np.ndarray) -> np.ndarray:
+    """Each row's cubic Hermite piece, from ``(t0, y0, m0)`` to ``(t1, y1, m1)``, at its ``tq``: ``(N, C)``."""
+    h = (t1 - t0)[:, None]
+    u = (tq[:, None] - t0[:, None]) / h
+    u2, u3 = u * u, u * u * u
+    return ((2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0 + (3 * u2 - 2 * u3) * y1 + (u3 - u2) * h * m1)
 
 
 def _groups(keys: Keyframes, lay) -> list[tuple[np.ndarray, np.ndarray, np.ndarray]]:

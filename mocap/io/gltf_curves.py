@@ -33,10 +33,9 @@ from typing import NamedTuple
 import numpy as np
 
 from mocap.channels import Channels, channel_layout, channels_from_q, q_from_channels
-from mocap.interpolation import hermite
 from mocap.keyframes import Keyframes
 from mocap.kinematics import forward_kinematics
-from mocap.spline_tangents import hemisphere_signs, spline_derivatives
+from mocap.spline_tangents import hemisphere_signs, hermite_at, spline_derivatives
 
 __all__ = ["NLERP_CHECKED", "READER_TOLERANCE", "ReaderCurves", "play_channel", "reader_curves", "spline_slopes"]
 
@@ -79,11 +78,7 @@ def play_channel(frames: np.ndarray, values: np.ndarray, n_frames: int, *, rate:
     elif cubic and frames.size >= 3:
         # the clamped C² spline as Hermite pieces with its own slopes (scipy's CubicSpline gives the same
         # curve, but scipy.interpolate cost ~0.6 s of the start-up of every command writing a glTF)
-        m = spline_derivatives(tk, v)
-        tq = np.clip(t, tk[0], tk[-1])
-        i = np.clip(np.searchsorted(tk, tq, side="right") - 1, 0, tk.size - 2)
-        dt = tk[i + 1] - tk[i]
-        out = hermite(v[i], m[i], v[i + 1], m[i + 1], ((tq - tk[i]) / dt)[:, None], dt[:, None])
+        out = hermite_at(tk, v, spline_derivatives(tk, v), np.clip(t, tk[0], tk[-1]))
     elif cubic:  # two keys: one cubic with flat ends
         u = np.clip((t - tk[0]) / (tk[1] - tk[0]), 0.0, 1.0)[:, None]
         out = v[0] + (3 * u ** 2 - 2 * u ** 3) * (v[1] - v[0])

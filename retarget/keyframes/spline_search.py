@@ -26,7 +26,7 @@ import numpy as np
 
 from mocap.channels import Channels, channel_layout, channels_from_q
 from mocap.motion import Motion
-from mocap.spline_tangents import clamped_slopes, hemisphere_signs
+from mocap.spline_tangents import clamped_slopes, hemisphere_signs, hermite_at, hermite_rows
 from retarget.keyframes.channel_kinematics import ChannelKinematics
 
 __all__ = ["SplinePlayer", "spline_key_frames"]
@@ -38,21 +38,6 @@ WINDOW = 3
 EXTRA = 4
 #: Refine–prune rounds before the search only refines.
 _ROUNDS = 3
-
-
-def _hermite_at(t: np.ndarray, y: np.ndarray, m: np.ndarray, tq: np.ndarray) -> np.ndarray:
-    """The cubic Hermite through knots ``t (K,)``, values ``y (K, C)``, slopes ``m (K, C)`` at ``tq (N,)``."""
-    i = np.clip(np.searchsorted(t, tq, side="right") - 1, 0, t.size - 2)
-    return _hermite_rows(t[i], t[i + 1], y[i], y[i + 1], m[i], m[i + 1], tq)
-
-
-def _hermite_rows(t0: np.ndarray, t1: np.ndarray, y0: np.ndarray, y1: np.ndarray, m0: np.ndarray,
-                  m1: np.ndarray, tq: np.ndarray) -> np.ndarray:
-    """Each row's cubic Hermite piece, from ``(t0, y0, m0)`` to ``(t1, y1, m1)``, at its ``tq``: ``(N, C)``."""
-    h = (t1 - t0)[:, None]
-    u = (tq[:, None] - t0[:, None]) / h
-    u2, u3 = u * u, u * u * u
-    return ((2 * u3 - 3 * u2 + 1) * y0 + (u3 - 2 * u2 + u) * h * m0 + (3 * u2 - 2 * u3) * y1 + (u3 - u2) * h * m1)
 
 
 class SplinePlayer:
@@ -101,7 +86,7 @@ class SplinePlayer:
         if keys.size >= 3:
             # the clamped spline, by its slopes (our own solve: scipy.interpolate would add ~0.5 s of
             # import to the first search of a process)
-            return _hermite_at(tk, v, clamped_slopes(tk[None], v[None])[0], t)
+            return hermite_at(tk, v, clamped_slopes(tk[None], v[None])[0], t)
         u = ((t - tk[0]) / (tk[1] - tk[0]))[:, None]
         return v[0] + (3 * u ** 2 - 2 * u ** 3) * (v[1] - v[0])
 
@@ -140,7 +125,7 @@ class SplinePlayer:
         for n, c in enumerate(cand):
             lo, hi = keys[max(c - window, 0)], keys[min(c + window, K - 1)]
             fr = np.arange(lo, hi + 1)
-            played.append(_hermite_at(self.times[sub_keys[n]], values[n], slopes[n], self.times[fr]))
+            played.append(hermite_at(self.times[sub_keys[n]], values[n], slopes[n], self.times[fr]))
             frames.append(fr)
             owner.append(np.full(fr.size, n))
         fr_all = np.concatenate(frames)
@@ -188,7 +173,7 @@ class SplinePlayer:
         frames = first[owner] + np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts)
         span = np.clip(np.searchsorted(keys, frames, side="right") - 1, 0, K - 2)
         i = np.clip(span - lo[owner] - (span >= cand[owner]), 0, width - 3)
-        played = _hermite_rows(t[owner, i], t[owner, i + 1], v[owner, i], v[owner, i + 1], m[owner, i],
+        played = hermite_rows(t[owner, i], t[owner, i + 1], v[owner, i], v[owner, i + 1], m[owner, i],
                                m[owner, i + 1], self.times[frames])
         out = np.zeros(cand.size)
         np.maximum.at(out, owner, self._errors(played, frames, single=True))

@@ -279,8 +279,8 @@ def interpolate_chain_rotations(G: np.ndarray, chain: ChainJoint) -> np.ndarray:
     Ra, Rb = G[:, owners[i]], G[:, owners[i + 1]]
     delta = rotation_vector_from_matrix(np.swapaxes(Ra, -1, -2) @ Rb)  # log(Raᵀ Rb), (F, 3)
     angle = np.linalg.norm(delta, axis=1)
-    axis = np.where(angle[:, None] > 0, delta / np.where(angle > 0, angle, 1.0)[:, None], [1.0, 0.0, 0.0])
-    return Ra @ matrix_from_axis_angle(axis, w * angle)
+    # no rotation between the bones: a zero axis with a zero angle is the identity
+    return Ra @ matrix_from_axis_angle(delta / np.maximum(angle, 1e-300)[:, None], w * angle)
 
 
 def standing_frame(skeleton: Skeleton, labels: dict, world_T: np.ndarray | None) -> tuple | None:
