@@ -154,3 +154,20 @@ def test_a_batch_worker_reuses_large_blocks_even_where_dask_fixed_the_malloc_thr
     before, applied, after, again = subprocess.run([sys.executable, "-c", _FAULTS, via, str(tmp_path)], env=env,
                                                    capture_output=True, text=True, check=True).stdout.split()
     assert int(before) > 50 * 200 and applied == "True" and int(after) < 50 and again == "False"
+
+
+def test_jobs_carry_absolute_paths_for_workers_started_elsewhere(tmp_path, monkeypatch):
+    """A job runs in another process, on a Dask worker perhaps started in another directory: a
+    relative output folder, subject or target file must not be resolved against the worker's
+    directory (outputs landed in the worker's working directory, and a re-run redid every clip)."""
+    make_clips(tmp_path / "in", 1)
+    (tmp_path / "subject.json").write_text("{}")
+    (tmp_path / "target.bvh").write_text("")
+    monkeypatch.chdir(tmp_path)
+    (job,) = discover_clips(["in"], "out", subject="subject.json", target="target.bvh", steps=("fit",))
+    assert job.out_dir == str(tmp_path.resolve() / "out" / job.name)
+    assert job.capture.startswith(str(tmp_path.resolve()))
+    assert job.subject == str(tmp_path.resolve() / "subject.json")
+    assert job.target == str(tmp_path.resolve() / "target.bvh")
+    (job,) = discover_clips(["in"], "out", target="game", steps=("fit",))
+    assert job.target == "game" and job.subject is None  # built-in rigs stay names

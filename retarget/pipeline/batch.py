@@ -93,8 +93,12 @@ def discover_clips(inputs: Sequence[str], out_dir: str | Path, *, target: str = 
 
     A manifest (``.toml``) has ``[[clip]]`` tables with ``capture`` and optional ``name``, ``subject``,
     ``target`` and any option; relative paths are relative to the manifest.
+
+    Every path in a job is absolute (the output folder, and a subject or target given as a file): a
+    job runs in another process, on a Dask worker perhaps started in another directory.
     """
-    out_dir = Path(out_dir)
+    out_dir = Path(out_dir).resolve()
+    subject, target = _absolute_if_file(subject), _absolute_if_file(target) or target
     unknown = [s for s in steps if s not in STEPS]
     if unknown:
         raise SpecificationError(f"unknown step(s) {', '.join(unknown)}; steps: {', '.join(STEPS)}")
@@ -124,6 +128,14 @@ def discover_clips(inputs: Sequence[str], out_dir: str | Path, *, target: str = 
     return jobs
 
 
+def _absolute_if_file(value: str | None, base: Path = Path()) -> str | None:
+    """``value`` as an absolute path if it names a file (relative to ``base``), else as it is (a
+    built-in rig's name, or None)."""
+    if value is None or not (base / value).is_file():
+        return value
+    return str((base / value).resolve())
+
+
 def _manifest_jobs(path: Path, out_dir: Path, target, subject, steps, opts, taken) -> list[ClipJob]:
 
     try:
@@ -137,11 +149,10 @@ def _manifest_jobs(path: Path, out_dir: Path, target, subject, steps, opts, take
         cap = (path.parent / clip["capture"]).resolve()
         name = clip.get("name") or _clip_name(cap, taken)
         taken.add(name)
-        subj = clip.get("subject", subject)
-        if subj is not None and not Path(subj).is_absolute() and (path.parent / subj).exists():
-            subj = str((path.parent / subj).resolve())
+        subj = _absolute_if_file(clip["subject"], path.parent) if "subject" in clip else subject
+        tgt = (_absolute_if_file(clip["target"], path.parent) or clip["target"]) if "target" in clip else target
         extra = {k: v for k, v in clip.items() if k not in ("capture", "name", "subject", "target")}
-        jobs.append(ClipJob(name, str(cap), str(out_dir / name), clip.get("target", target), subj,
+        jobs.append(ClipJob(name, str(cap), str(out_dir / name), tgt, subj,
                             tuple(clip.get("steps", steps)), tuple(sorted({**opts, **extra}.items()))))
     return jobs
 
